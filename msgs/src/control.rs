@@ -1,0 +1,49 @@
+//! The control plane: what the coordinator says to the nodes, and what the nodes
+//! report back.
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+/// A coordinator command, on [`crate::Topic::Control`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub enum Control {
+    /// Begin the run: steps `0..=last_step` (step `last_step` evaluates outputs only).
+    /// Repeated until every node reports running, so a late subscriber cannot miss it.
+    Start { last_step: u64 },
+    /// A node may begin any step `<= up_to_step` (real-time pacing).
+    Grant { up_to_step: u64 },
+    /// Stop at once and exit non-zero: something failed.
+    Abort { reason: String },
+    /// The run is complete: exit cleanly.
+    End,
+}
+
+/// What a node is doing, as its heartbeat says.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+pub enum NodePhase {
+    /// Subscribed, but not yet hearing every node it reads from.
+    Joining,
+    /// Hears every node it reads from: may start.
+    Ready,
+    Running,
+    /// Has published its last step.
+    Done,
+    Failed,
+}
+
+/// A node's heartbeat, on [`crate::Topic::Status`], sent periodically from a thread of
+/// its own: a node whose heartbeats stop is hung, and the coordinator says which.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Status {
+    pub node: String,
+    pub phase: NodePhase,
+    /// The step the node is working on.
+    pub step: u64,
+    pub stage: u8,
+    /// Wall time spent in the module's own computation since the start, ns.
+    pub compute_ns: u64,
+    /// Wall time spent waiting for inputs since the start, ns.
+    pub wait_ns: u64,
+    /// Why the node failed, if it did.
+    pub error: Option<String>,
+}

@@ -1,0 +1,422 @@
+//! The staged RK4 protocol for one module, as a state machine with no I/O.
+//!
+//! A [`Participant`] owns one module's states. A bus feeds it the inputs it receives
+//! ([`Participant::deliver`], stamped with step and stage) and publishes what
+//! [`Participant::advance`] hands back. Because every evaluation happens at a stamped
+//! stage with the inputs of exactly that stamp, the result does not depend on when or
+//! in which order messages arrive: the in-process bus and the zenoh bus give the same
+//! bits.
+
+use crate::module::{Ctx, InputSpec, Inputs, Module, OutputSpec};
+use crate::scenario::stage_time;
+use msgs::Payload;
+use std::collections::BTreeMap;
+
+/// The fraction of the step at which each RK4 stage is evaluated.
+pub const STAGE_FRACTION: [f64; 4] = [0.0, 0.5, 0.5, 1.0];
+
+/// What went wrong in a run, naming the node, the step and what failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RunError {
+    #[error("node '{node}': {what} '{name}' is {value} at step {step} (t = {t_s} s)")]
+    NonFinite {
+        node: String,
+        what: &'static str,
+        name: String,
+        value: f64,
+        step: u64,
+        t_s: f64,
+    },
+    #[error("node '{node}' at step {step} stage {stage}: {message}")]
+    Module {
+        node: String,
+        step: u64,
+        stage: u8,
+        message: String,
+    },
+    #[error("node '{node}': protocol error: {message}")]
+    Protocol { node: String, message: String },
+}
+
+/// One message a participant wants published.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Outgoing {
+    pub port: usize,
+    pub step: u64,
+    pub stage: u8,
+    pub payload: Payload,
+}
+
+/// Why [`Participant::advance`] stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Progress {
+    /// Needs an input (or a grant) it does not have yet.
+    Blocked,
+    /// Has published the outputs of the last step.
+    Finished,
+}
+
+/// One module under the staged RK4 protocol.
+pub struct Participant {
+    name: String,
+    module: Box<dyn Module>,
+    inputs: Vec<InputSpec>,
+    outputs: Vec<OutputSpec>,
+    state_names: Vec<String>,
+    discrete_names: Vec<String>,
+    t0_s: f64,
+    dt_s: f64,
+    last_step: u64,
+    step: u64,
+    stage: u8,
+    x0: Vec<f64>,
+    xs: Vec<f64>,
+    z: Vec<f64>,
+    k: [Vec<f64>; 4],
+    current: Vec<Option<Payload>>,
+    stage1: Vec<Option<Payload>>,
+    published: Vec<bool>,
+    early: BTreeMap<(u64, u8), Vec<Option<Payload>>>,
+    granted: u64,
+    finished: bool,
+}
+
+impl std::fmt::Debug for Participant {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Participant")
+            .field("name", &self.name)
+            .field("step", &self.step)
+            .field("stage", &self.stage)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Participant {
+    /// A participant for `module` over steps `0..=last_step` of `dt_s` from `t0_s`.
+    /// Steps are granted up to `last_step` unless [`Participant::grant`] says less.
+    pub fn new(
+        name: &str,
+        module: Box<dyn Module>,
+        t0_s: f64,
+        dt_s: f64,
+        last_step: u64,
+    ) -> Result<Self, RunError> {
+        let inputs = module.inputs();
+        let outputs = module.outputs();
+        let state_names = module.state_names();
+        let x0 = module.initial_state();
+        let discrete_names = module.discrete_names();
+        let z = module.initial_discrete();
+        let protocol = |message: String| RunError::Protocol {
+            node: name.to_owned(),
+            message,
+        };
+        if state_names.len() != x0.len() {
+            return Err(protocol(format!(
+                "module names {} states but starts with {}",
+                state_names.len(),
+                x0.len()
+            )));
+        }
+        if discrete_names.len() != z.len() {
+            return Err(protocol(format!(
+                "module names {} discrete states but starts with {}",
+                discrete_names.len(),
+                z.len()
+            )));
+        }
+        let n = x0.len();
+        let p = Self {
+            name: name.to_owned(),
+            module,
+            current: vec![None; inputs.len()],
+            stage1: vec![None; inputs.len()],
+            published: vec![false; outputs.len()],
+            inputs,
+            outputs,
+            state_names,
+            discrete_names,
+            t0_s,
+            dt_s,
+            last_step,
+            step: 0,
+            stage: 1,
+            xs: x0.clone(),
+            x0,
+            z,
+            k: [vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]],
+            early: BTreeMap::new(),
+            granted: last_step,
+            finished: false,
+        };
+        p.check_finite(0)?;
+        Ok(p)
+    }
+
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+    pub fn inputs(&self) -> &[InputSpec] {
+        &self.inputs
+    }
+    pub fn outputs(&self) -> &[OutputSpec] {
+        &self.outputs
+    }
+    /// The step and stage being worked on.
+    pub fn position(&self) -> (u64, u8) {
+        (self.step, self.stage)
+    }
+    pub fn is_finished(&self) -> bool {
+        self.finished
+    }
+    /// The continuous state at the start of the current step.
+    pub fn state(&self) -> &[f64] {
+        &self.x0
+    }
+    pub fn discrete_state(&self) -> &[f64] {
+        &self.z
+    }
+    pub fn state_names(&self) -> &[String] {
+        &self.state_names
+    }
+
+    /// Allows steps up to `up_to_step` to begin (real-time pacing).
+    pub fn grant(&mut self, up_to_step: u64) {
+        self.granted = up_to_step.min(self.last_step);
+    }
+
+    /// Input ports that the current stage still waits for.
+    pub fn missing_inputs(&self) -> Vec<usize> {
+        (0..self.inputs.len())
+            .filter(|&i| self.current[i].is_none())
+            .collect()
+    }
+
+    /// Hands the participant a value for input port `input`, stamped (step, stage).
+    /// Values for later stages are kept until their stage.
+    pub fn deliver(
+        &mut self,
+        input: usize,
+        step: u64,
+        stage: u8,
+        payload: Payload,
+    ) -> Result<(), RunError> {
+        let protocol = |message: String| RunError::Protocol {
+            node: self.name.clone(),
+            message,
+        };
+        let Some(spec) = self.inputs.get(input) else {
+            return Err(protocol(format!("no input port {input}")));
+        };
+        if payload.kind() != spec.kind {
+            return Err(protocol(format!(
+                "input '{}' got {} at step {step} stage {stage}, expected {}",
+                spec.name,
+                payload.kind().name(),
+                spec.kind.name()
+            )));
+        }
+        if !(1..=4).contains(&stage)
+            || step > self.last_step
+            || (step == self.last_step && stage != 1)
+        {
+            return Err(protocol(format!(
+                "input '{}' stamped step {step} stage {stage}, outside the run (steps 0..={}, stages 1..=4)",
+                spec.name, self.last_step
+            )));
+        }
+        let stamp = (step, stage);
+        let now = (self.step, self.stage);
+        let slot = if stamp == now {
+            &mut self.current[input]
+        } else if stamp > now {
+            let n = self.inputs.len();
+            &mut self.early.entry(stamp).or_insert_with(|| vec![None; n])[input]
+        } else {
+            return Err(protocol(format!(
+                "input '{}' stamped step {step} stage {stage} arrived after that stage was done (now at step {} stage {})",
+                spec.name, self.step, self.stage
+            )));
+        };
+        if slot.is_some() {
+            return Err(protocol(format!(
+                "input '{}' received twice for step {step} stage {stage}",
+                spec.name
+            )));
+        }
+        *slot = Some(payload);
+        Ok(())
+    }
+
+    fn ctx(&self) -> Ctx {
+        Ctx {
+            step: self.step,
+            stage: self.stage,
+            t_s: stage_time(
+                self.t0_s,
+                self.dt_s,
+                self.step,
+                STAGE_FRACTION[usize::from(self.stage - 1)],
+            ),
+            dt_s: self.dt_s,
+        }
+    }
+
+    fn module_err(&self, e: crate::module::ModuleError) -> RunError {
+        RunError::Module {
+            node: self.name.clone(),
+            step: self.step,
+            stage: self.stage,
+            message: e.0,
+        }
+    }
+
+    /// Does every evaluation that the inputs at hand allow, appending what is to be
+    /// published to `out`, and says whether it is blocked or finished.
+    pub fn advance(&mut self, out: &mut Vec<Outgoing>) -> Result<Progress, RunError> {
+        loop {
+            if self.finished {
+                return Ok(Progress::Finished);
+            }
+            if self.stage == 1 && self.step > self.granted {
+                return Ok(Progress::Blocked);
+            }
+            let ctx = self.ctx();
+            let mut all_published = true;
+            for j in 0..self.outputs.len() {
+                if self.published[j] {
+                    continue;
+                }
+                if self.outputs[j]
+                    .feedthrough
+                    .iter()
+                    .all(|&i| self.current[i].is_some())
+                {
+                    let u = Inputs::new(&self.inputs, &self.current);
+                    let y = self
+                        .module
+                        .output(j, &ctx, &self.xs, &self.z, &u)
+                        .map_err(|e| self.module_err(e))?;
+                    if y.kind() != self.outputs[j].kind {
+                        return Err(self.module_err(crate::module::ModuleError::new(format!(
+                            "output '{}' produced {}, declared {}",
+                            self.outputs[j].name,
+                            y.kind().name(),
+                            self.outputs[j].kind.name()
+                        ))));
+                    }
+                    out.push(Outgoing {
+                        port: j,
+                        step: self.step,
+                        stage: self.stage,
+                        payload: y,
+                    });
+                    self.published[j] = true;
+                } else {
+                    all_published = false;
+                }
+            }
+            if !all_published {
+                return Ok(Progress::Blocked);
+            }
+            if self.step == self.last_step {
+                // The last step evaluates outputs only: the state at t_end.
+                self.finished = true;
+                return Ok(Progress::Finished);
+            }
+            if self.current.iter().any(Option::is_none) {
+                return Ok(Progress::Blocked);
+            }
+            let s = usize::from(self.stage - 1);
+            {
+                let u = Inputs::new(&self.inputs, &self.current);
+                let mut dx = std::mem::take(&mut self.k[s]);
+                let r = self
+                    .module
+                    .derivatives(&ctx, &self.xs, &self.z, &u, &mut dx);
+                self.k[s] = dx;
+                r.map_err(|e| self.module_err(e))?;
+            }
+            if self.stage == 1 {
+                std::mem::swap(&mut self.stage1, &mut self.current);
+            }
+            self.next_stage()?;
+        }
+    }
+
+    fn next_stage(&mut self) -> Result<(), RunError> {
+        let h = self.dt_s;
+        match self.stage {
+            1 | 2 => {
+                let f = 0.5 * h;
+                let k = &self.k[usize::from(self.stage - 1)];
+                for i in 0..self.xs.len() {
+                    self.xs[i] = self.x0[i] + f * k[i];
+                }
+                self.stage += 1;
+            }
+            3 => {
+                let k = &self.k[2];
+                for i in 0..self.xs.len() {
+                    self.xs[i] = self.x0[i] + h * k[i];
+                }
+                self.stage = 4;
+            }
+            _ => {
+                let [k1, k2, k3, k4] = &self.k;
+                let f = h / 6.0;
+                for i in 0..self.xs.len() {
+                    self.xs[i] = self.x0[i] + f * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+                }
+                // The step-boundary update sees the stage-1 context and inputs.
+                self.stage = 1;
+                let ctx = self.ctx();
+                let u = Inputs::new(&self.inputs, &self.stage1);
+                self.module
+                    .end_step(&ctx, &mut self.xs, &mut self.z, &u)
+                    .map_err(|e| self.module_err(e))?;
+                std::mem::swap(&mut self.x0, &mut self.xs);
+                self.step += 1;
+                self.check_finite(self.step)?;
+                self.xs.copy_from_slice(&self.x0);
+            }
+        }
+        let n = self.inputs.len();
+        self.current = self
+            .early
+            .remove(&(self.step, self.stage))
+            .unwrap_or_else(|| vec![None; n]);
+        if self.stage == 1 {
+            for v in self.stage1.iter_mut() {
+                *v = None;
+            }
+        }
+        for p in self.published.iter_mut() {
+            *p = false;
+        }
+        Ok(())
+    }
+
+    fn check_finite(&self, step: u64) -> Result<(), RunError> {
+        let t_s = stage_time(self.t0_s, self.dt_s, step, 0.0);
+        let bad = |what, names: &[String], v: &[f64]| {
+            v.iter()
+                .position(|x| !x.is_finite())
+                .map(|i| RunError::NonFinite {
+                    node: self.name.clone(),
+                    what,
+                    name: names.get(i).cloned().unwrap_or_else(|| format!("#{i}")),
+                    value: v[i],
+                    step,
+                    t_s,
+                })
+        };
+        if let Some(e) = bad("state", &self.state_names, &self.x0) {
+            return Err(e);
+        }
+        if let Some(e) = bad("discrete state", &self.discrete_names, &self.z) {
+            return Err(e);
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,518 @@
+//! Scenario files: what runs (nodes, their modules and parameters), how they are wired,
+//! for how long. Loaded and checked whole before any process starts.
+//!
+//! ```toml
+//! [run]
+//! name = "oscillator"        # default run id
+//! dt_s = 0.01
+//! t_end_s = 10.0
+//!
+//! [record]
+//! stages = false             # true: record every RK4 stage, not only step boundaries
+//!
+//! [[node]]
+//! name = "mass_a"            # unique; becomes part of topic keys
+//! discipline = "oscillator"  # which library (and node binary) runs it
+//! module = "mass"            # which module of that discipline
+//! inputs = { force = "coupling/force_on_a" }   # input port = "node/output_port"
+//! [node.params]              # the module's parameters, checked by the module
+//! mass_kg = 1.0
+//! ```
+
+use crate::module::{InputSpec, Module, ModuleError, OutputSpec};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+/// An error in a configuration file, naming the file, the field and what was expected.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub struct ConfigError {
+    pub file: PathBuf,
+    pub field: String,
+    pub message: String,
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.field.is_empty() {
+            write!(f, "{}: {}", self.file.display(), self.message)
+        } else {
+            write!(
+                f,
+                "{}: {}: {}",
+                self.file.display(),
+                self.field,
+                self.message
+            )
+        }
+    }
+}
+
+impl ConfigError {
+    pub fn new(file: &Path, field: impl Into<String>, message: impl Into<String>) -> Self {
+        Self {
+            file: file.to_owned(),
+            field: field.into(),
+            message: message.into(),
+        }
+    }
+}
+
+/// Reads and parses a TOML file into `T` (which should `deny_unknown_fields`), with an
+/// error naming the file, the line and the field.
+pub fn load_toml<T: serde::de::DeserializeOwned>(path: &Path) -> Result<(T, String), ConfigError> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| ConfigError::new(path, "", format!("cannot read: {e}")))?;
+    let value = parse_toml(path, &text)?;
+    Ok((value, text))
+}
+
+/// Parses TOML text into `T`, with an error naming the file, the line and the field.
+pub fn parse_toml<T: serde::de::DeserializeOwned>(
+    path: &Path,
+    text: &str,
+) -> Result<T, ConfigError> {
+    toml::from_str(text).map_err(|e| {
+        let at = e
+            .span()
+            .map(|s| {
+                let line = text[..s.start.min(text.len())].matches('\n').count() + 1;
+                format!("line {line}")
+            })
+            .unwrap_or_default();
+        ConfigError::new(path, at, e.message().to_owned())
+    })
+}
+
+/// Deserializes a module's `[node.params]` table, naming the node on error.
+pub fn params<T: serde::de::DeserializeOwned>(node: &NodeConfig) -> Result<T, ModuleError> {
+    toml::Value::Table(node.params.clone())
+        .try_into()
+        .map_err(|e: toml::de::Error| ModuleError::new(format!("params: {}", e.message())))
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// The default run id (topic keys carry it); `--run-id` overrides.
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    #[serde(default)]
+    pub t0_s: f64,
+    pub dt_s: f64,
+    pub t_end_s: f64,
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RecordConfig {
+    /// Record every RK4 stage, not only the step boundaries (stage 1).
+    #[serde(default)]
+    pub stages: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NodeConfig {
+    pub name: String,
+    pub discipline: String,
+    pub module: String,
+    /// Input port name -> "node/output_port".
+    #[serde(default)]
+    pub inputs: BTreeMap<String, String>,
+    #[serde(default)]
+    pub params: toml::Table,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioFile {
+    pub run: RunConfig,
+    #[serde(default)]
+    pub record: RecordConfig,
+    pub node: Vec<NodeConfig>,
+}
+
+/// Builds a module of one discipline from its node entry. `dir` is the scenario file's
+/// folder, against which the module resolves relative paths (aircraft files, tables).
+pub type BuildFn = fn(node: &NodeConfig, dir: &Path) -> Result<Box<dyn Module>, ModuleError>;
+
+/// A discipline: a library of modules, and the node binary that serves them.
+#[derive(Debug, Clone, Copy)]
+pub struct Discipline {
+    pub name: &'static str,
+    /// The node binary that runs this discipline's modules over zenoh.
+    pub binary: &'static str,
+    pub modules: &'static [&'static str],
+    pub build: BuildFn,
+}
+
+/// Where an input comes from.
+#[derive(Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct Source {
+    pub node: String,
+    pub port: String,
+}
+
+impl fmt::Display for Source {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}/{}", self.node, self.port)
+    }
+}
+
+/// One node of a checked scenario.
+#[derive(Debug, Clone)]
+pub struct NodeInfo {
+    pub config: NodeConfig,
+    pub discipline: Discipline,
+    pub inputs: Vec<InputSpec>,
+    pub outputs: Vec<OutputSpec>,
+    /// For each input port, where it comes from.
+    pub sources: Vec<Source>,
+}
+
+/// A scenario that has been loaded, every module built, the wiring and the direct
+/// feedthrough graph checked.
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    pub path: PathBuf,
+    pub text: String,
+    pub file: ScenarioFile,
+    pub nodes: Vec<NodeInfo>,
+    /// The last step: steps 0..=last_step are evaluated (the last for outputs only).
+    pub last_step: u64,
+    /// Longest chain of one-way network hops in one RK4 stage; a step's critical path
+    /// is 4 times this.
+    pub hops_per_stage: usize,
+}
+
+impl Scenario {
+    /// Loads and checks the scenario at `path` with the given disciplines.
+    pub fn load(path: &Path, disciplines: &[Discipline]) -> Result<Self, ConfigError> {
+        let (file, text): (ScenarioFile, String) = load_toml(path)?;
+        Self::from_file(path, text, file, disciplines)
+    }
+
+    /// Checks an already-parsed scenario (`path` is used for errors and relative paths).
+    pub fn from_file(
+        path: &Path,
+        text: String,
+        file: ScenarioFile,
+        disciplines: &[Discipline],
+    ) -> Result<Self, ConfigError> {
+        let err = |field: String, msg: String| ConfigError::new(path, field, msg);
+        let dir = path.parent().unwrap_or(Path::new("."));
+        let run = &file.run;
+        if !msgs::valid_name(&run.name) {
+            return Err(err(
+                "run.name".into(),
+                format!(
+                    "'{}' is not a valid run id (letters, digits, _ and -, not starting with _)",
+                    run.name
+                ),
+            ));
+        }
+        let last_step = steps(run).map_err(|m| err("run".into(), m))?;
+        if file.node.is_empty() {
+            return Err(err("node".into(), "the scenario names no node".into()));
+        }
+
+        let mut nodes = Vec::with_capacity(file.node.len());
+        for (i, n) in file.node.iter().enumerate() {
+            let field = format!("node[{i}] ('{}')", n.name);
+            if !msgs::valid_name(&n.name) {
+                return Err(err(
+                    format!("node[{i}].name"),
+                    format!("'{}' is not a valid node name (letters, digits, _ and -, not starting with _)", n.name),
+                ));
+            }
+            if file.node[..i].iter().any(|m| m.name == n.name) {
+                return Err(err(
+                    format!("node[{i}].name"),
+                    format!("node '{}' is named twice", n.name),
+                ));
+            }
+            let Some(d) = disciplines.iter().find(|d| d.name == n.discipline) else {
+                let known: Vec<_> = disciplines.iter().map(|d| d.name).collect();
+                return Err(err(
+                    format!("{field}.discipline"),
+                    format!(
+                        "unknown discipline '{}' (known: {})",
+                        n.discipline,
+                        known.join(", ")
+                    ),
+                ));
+            };
+            if !d.modules.contains(&n.module.as_str()) {
+                return Err(err(
+                    format!("{field}.module"),
+                    format!(
+                        "discipline '{}' has no module '{}' (it has: {})",
+                        d.name,
+                        n.module,
+                        d.modules.join(", ")
+                    ),
+                ));
+            }
+            let m = (d.build)(n, dir).map_err(|e| err(field.clone(), e.0))?;
+            let inputs = m.inputs();
+            let outputs = m.outputs();
+            for o in &outputs {
+                if !msgs::valid_name(&o.name) {
+                    return Err(err(
+                        field.clone(),
+                        format!("module declares an invalid output name '{}'", o.name),
+                    ));
+                }
+                if let Some(bad) = o.feedthrough.iter().find(|&&p| p >= inputs.len()) {
+                    return Err(err(
+                        field.clone(),
+                        format!("output '{}' declares feedthrough from input {bad}, which does not exist", o.name),
+                    ));
+                }
+            }
+            nodes.push(NodeInfo {
+                config: n.clone(),
+                discipline: *d,
+                inputs,
+                outputs,
+                sources: Vec::new(),
+            });
+        }
+
+        // Wiring: every input wired, to an existing output of the same type.
+        for i in 0..nodes.len() {
+            let n = &nodes[i];
+            let field = format!("node[{i}] ('{}').inputs", n.config.name);
+            for name in n.config.inputs.keys() {
+                if !n.inputs.iter().any(|s| &s.name == name) {
+                    let have: Vec<_> = n.inputs.iter().map(|s| s.name.as_str()).collect();
+                    return Err(err(
+                        format!("{field}.{name}"),
+                        format!(
+                            "module '{}' has no input '{name}' (its inputs: {})",
+                            n.config.module,
+                            if have.is_empty() {
+                                "none".into()
+                            } else {
+                                have.join(", ")
+                            }
+                        ),
+                    ));
+                }
+            }
+            let mut sources = Vec::with_capacity(n.inputs.len());
+            for spec in &n.inputs {
+                let Some(wire) = n.config.inputs.get(&spec.name) else {
+                    return Err(err(
+                        format!("{field}.{}", spec.name),
+                        format!("input '{}' ({}) is not wired", spec.name, spec.kind.name()),
+                    ));
+                };
+                let Some((sn, sp)) = wire.split_once('/') else {
+                    return Err(err(
+                        format!("{field}.{}", spec.name),
+                        format!("'{wire}' is not of the form node/port"),
+                    ));
+                };
+                let Some(src) = nodes.iter().find(|m| m.config.name == sn) else {
+                    return Err(err(
+                        format!("{field}.{}", spec.name),
+                        format!("no node named '{sn}'"),
+                    ));
+                };
+                let Some(out) = src.outputs.iter().find(|o| o.name == sp) else {
+                    let have: Vec<_> = src.outputs.iter().map(|o| o.name.as_str()).collect();
+                    return Err(err(
+                        format!("{field}.{}", spec.name),
+                        format!(
+                            "node '{sn}' has no output '{sp}' (its outputs: {})",
+                            have.join(", ")
+                        ),
+                    ));
+                };
+                if out.kind != spec.kind {
+                    return Err(err(
+                        format!("{field}.{}", spec.name),
+                        format!(
+                            "'{wire}' carries {}, but input '{}' takes {}",
+                            out.kind.name(),
+                            spec.name,
+                            spec.kind.name()
+                        ),
+                    ));
+                }
+                sources.push(Source {
+                    node: sn.to_owned(),
+                    port: sp.to_owned(),
+                });
+            }
+            nodes[i].sources = sources;
+        }
+
+        let hops_per_stage = feedthrough_depth(&nodes).map_err(|m| err("node".into(), m))?;
+        Ok(Self {
+            path: path.to_owned(),
+            text,
+            file,
+            nodes,
+            last_step,
+            hops_per_stage,
+        })
+    }
+
+    pub fn run(&self) -> &RunConfig {
+        &self.file.run
+    }
+
+    pub fn node(&self, name: &str) -> Option<&NodeInfo> {
+        self.nodes.iter().find(|n| n.config.name == name)
+    }
+
+    /// Every output channel of the run, in scenario order: (node, port, kind).
+    pub fn channels(&self) -> Vec<(String, String, msgs::PayloadKind)> {
+        self.nodes
+            .iter()
+            .flat_map(|n| {
+                n.outputs
+                    .iter()
+                    .map(|o| (n.config.name.clone(), o.name.clone(), o.kind))
+            })
+            .collect()
+    }
+
+    /// Builds the module of node `name` again (each process builds its own).
+    pub fn build_module(&self, name: &str) -> Result<Box<dyn Module>, ConfigError> {
+        let Some(n) = self.node(name) else {
+            return Err(ConfigError::new(
+                &self.path,
+                "node",
+                format!("the scenario has no node '{name}'"),
+            ));
+        };
+        let dir = self.path.parent().unwrap_or(Path::new("."));
+        (n.discipline.build)(&n.config, dir)
+            .map_err(|e| ConfigError::new(&self.path, format!("node '{name}'"), e.0))
+    }
+
+    /// Simulation time of step `k` at a given fraction of the step, from the integer.
+    pub fn time(&self, k: u64, frac: f64) -> f64 {
+        stage_time(self.run().t0_s, self.run().dt_s, k, frac)
+    }
+}
+
+/// `t0 + (k + frac) dt`, the one formula for time.
+pub fn stage_time(t0_s: f64, dt_s: f64, k: u64, frac: f64) -> f64 {
+    t0_s + (k as f64 + frac) * dt_s
+}
+
+fn steps(run: &RunConfig) -> Result<u64, String> {
+    if !(run.dt_s.is_finite() && run.dt_s > 0.0) {
+        return Err(format!(
+            "dt_s must be a positive number of seconds, got {}",
+            run.dt_s
+        ));
+    }
+    if !(run.t0_s.is_finite() && run.t_end_s.is_finite() && run.t_end_s > run.t0_s) {
+        return Err(format!(
+            "t_end_s ({}) must be after t0_s ({})",
+            run.t_end_s, run.t0_s
+        ));
+    }
+    let n = ((run.t_end_s - run.t0_s) / run.dt_s).round();
+    let back = n * run.dt_s;
+    if (back - (run.t_end_s - run.t0_s)).abs() > 1e-9 * (run.t_end_s - run.t0_s).abs().max(1.0) {
+        return Err(format!(
+            "t_end_s - t0_s = {} s is not a whole number of steps of dt_s = {} s",
+            run.t_end_s - run.t0_s,
+            run.dt_s
+        ));
+    }
+    if n > 1e12 {
+        return Err(format!("{n} steps is more than this tool runs"));
+    }
+    Ok(n as u64)
+}
+
+/// Checks the direct-feedthrough graph across nodes for cycles and returns the longest
+/// chain of one-way hops in a stage (the last hop being to the modules that take the
+/// final outputs into their derivatives).
+fn feedthrough_depth(nodes: &[NodeInfo]) -> Result<usize, String> {
+    // Vertices: every output port. Edge src -> dst when dst's feedthrough includes an
+    // input wired to src.
+    let mut ids = BTreeMap::new();
+    let mut names = Vec::new();
+    for n in nodes {
+        for o in &n.outputs {
+            ids.insert((n.config.name.as_str(), o.name.as_str()), names.len());
+            names.push(format!("{}/{}", n.config.name, o.name));
+        }
+    }
+    let mut preds: Vec<Vec<usize>> = vec![Vec::new(); names.len()];
+    let mut consumed = vec![false; names.len()];
+    for n in nodes {
+        for src in &n.sources {
+            if let Some(&s) = ids.get(&(src.node.as_str(), src.port.as_str())) {
+                consumed[s] = true;
+            }
+        }
+        for o in &n.outputs {
+            let Some(&d) = ids.get(&(n.config.name.as_str(), o.name.as_str())) else {
+                continue;
+            };
+            for &p in &o.feedthrough {
+                if let Some(src) = n.sources.get(p) {
+                    if let Some(&s) = ids.get(&(src.node.as_str(), src.port.as_str())) {
+                        preds[d].push(s);
+                    }
+                }
+            }
+        }
+    }
+    // Depth-first search with colours; a grey vertex reached again closes a cycle.
+    let mut level = vec![usize::MAX; names.len()];
+    let mut colour = vec![0u8; names.len()];
+    fn visit(
+        v: usize,
+        preds: &[Vec<usize>],
+        colour: &mut [u8],
+        level: &mut [usize],
+        path: &mut Vec<usize>,
+        names: &[String],
+    ) -> Result<usize, String> {
+        if colour[v] == 2 {
+            return Ok(level[v]);
+        }
+        if colour[v] == 1 {
+            let start = path.iter().position(|&p| p == v).unwrap_or(0);
+            let mut cyc: Vec<_> = path[start..].iter().map(|&p| names[p].clone()).collect();
+            cyc.reverse();
+            cyc.push(names[v].clone());
+            return Err(format!(
+                "direct-feedthrough cycle across nodes (an algebraic loop no module breaks): {}",
+                cyc.join(" -> ")
+            ));
+        }
+        colour[v] = 1;
+        path.push(v);
+        let mut l = 0;
+        for &p in &preds[v] {
+            l = l.max(visit(p, preds, colour, level, path, names)? + 1);
+        }
+        path.pop();
+        colour[v] = 2;
+        level[v] = l;
+        Ok(l)
+    }
+    let mut depth = 0;
+    for v in 0..names.len() {
+        let mut path = Vec::new();
+        let l = visit(v, &preds, &mut colour, &mut level, &mut path, &names)?;
+        if consumed[v] {
+            depth = depth.max(l + 1);
+        }
+    }
+    Ok(depth)
+}
