@@ -35,11 +35,13 @@
 //! assert_eq!(decode(&bytes).unwrap(), env);
 //! ```
 
+mod aircraft;
 mod codec;
 mod control;
 mod oscillator;
 mod topics;
 
+pub use aircraft::{ControlInputs, Gust, PilotCommands, StripLoads, StripMotion};
 pub use codec::{decode, encode, CodecError};
 pub use control::{Control, NodePhase, Status};
 pub use oscillator::{Force1D, MassState};
@@ -167,6 +169,11 @@ payloads! {
     Status,
     MassState,
     Force1D,
+    ControlInputs,
+    PilotCommands,
+    Gust,
+    StripMotion,
+    StripLoads,
 }
 
 fn flatten_numbers(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, f64)>) {
