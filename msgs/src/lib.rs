@@ -38,12 +38,14 @@
 mod aircraft;
 mod codec;
 mod control;
+mod elastic;
 mod oscillator;
 mod topics;
 
 pub use aircraft::{ControlInputs, Gust, PilotCommands, StripLoads, StripMotion};
 pub use codec::{decode, encode, CodecError};
 pub use control::{Control, NodePhase, Status};
+pub use elastic::ElasticMotion;
 pub use oscillator::{Force1D, MassState};
 pub use topics::{key, valid_name, Topic};
 
@@ -174,6 +176,7 @@ payloads! {
     Gust,
     StripMotion,
     StripLoads,
+    ElasticMotion,
 }
 
 fn flatten_numbers(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, f64)>) {
