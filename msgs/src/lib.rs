@@ -39,6 +39,7 @@ mod aircraft;
 mod codec;
 mod control;
 mod elastic;
+mod flight;
 mod oscillator;
 mod topics;
 
@@ -46,6 +47,7 @@ pub use aircraft::{ControlInputs, Gust, PilotCommands, StripLoads, StripMotion};
 pub use codec::{decode, encode, CodecError};
 pub use control::{Control, NodePhase, Status};
 pub use elastic::ElasticMotion;
+pub use flight::{AeroLoads, BodyAccelerations, EngineOutput, RigidBodyState};
 pub use oscillator::{Force1D, MassState};
 pub use topics::{key, valid_name, Topic};
 
@@ -177,6 +179,10 @@ payloads! {
     StripMotion,
     StripLoads,
     ElasticMotion,
+    RigidBodyState,
+    BodyAccelerations,
+    AeroLoads,
+    EngineOutput,
 }
 
 fn flatten_numbers(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, f64)>) {
