@@ -1,0 +1,138 @@
+use super::*;
+
+/// Classical RK4 of the body under constant loads, with the step-boundary
+/// renormalization of the module.
+fn integrate(body: &RigidBody, x: &mut [f64; N_STATES], loads: &Loads, dt: f64, steps: usize) {
+    for _ in 0..steps {
+        let f = |y: &[f64; N_STATES]| body.derivatives(y, loads).map(|d| d.dx);
+        let k1 = f(x).unwrap();
+        let y2 = std::array::from_fn(|i| x[i] + 0.5 * dt * k1[i]);
+        let k2 = f(&y2).unwrap();
+        let y3 = std::array::from_fn(|i| x[i] + 0.5 * dt * k2[i]);
+        let k3 = f(&y3).unwrap();
+        let y4 = std::array::from_fn(|i| x[i] + dt * k3[i]);
+        let k4 = f(&y4).unwrap();
+        for i in 0..N_STATES {
+            x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        }
+        renormalize(x);
+    }
+}
+
+fn asymmetric_body() -> (MassProperties, [[f64; 3]; 3]) {
+    // Products of inertia all non-zero (int xy dm = 1.2, int xz dm = -0.8, int yz dm = 0.5).
+    let i = [[10.0, -1.2, 0.8], [-1.2, 20.0, -0.5], [0.8, -0.5, 30.0]];
+    (MassProperties::new(5.0, i, [0.0; 3]).unwrap(), i)
+}
+
+/// Torque-free rigid body: angular momentum (inertial frame) and rotational kinetic
+/// energy are exact invariants (Euler's equations; Goldstein, Classical Mechanics,
+/// ch. 5). Tolerance 1e-9 relative over 100 s (issue 3); RK4 at dt = 1 ms has a
+/// global error of order (|w| dt)^4 ~ 1e-12 here.
+#[test]
+fn torque_free_asymmetric_body_conserves_momentum_and_energy() {
+    let (mp, i) = asymmetric_body();
+    let body = RigidBody::new(&mp, Gravity::Constant { g_m_s2: 0.0 }, None);
+    let mut x = state_from_flight(&FlightState {
+        p_rad_s: 0.4,
+        q_rad_s: 1.1,
+        r_rad_s: -0.7,
+        phi_rad: 0.3,
+        theta_rad: -0.2,
+        psi_rad: 1.0,
+        ..Default::default()
+    });
+    let inv = |x: &[f64; N_STATES]| {
+        let w = [x[3], x[4], x[5]];
+        let hb = mat_vec(&i, w);
+        let c = dcm_body_from_ned(&x[6..10]);
+        let h_ned = mat_t_vec(&c, hb);
+        let t = 0.5 * (w[0] * hb[0] + w[1] * hb[1] + w[2] * hb[2]);
+        (h_ned, t)
+    };
+    let (h0, t0) = inv(&x);
+    let hn = (h0[0] * h0[0] + h0[1] * h0[1] + h0[2] * h0[2]).sqrt();
+    let w0 = [x[3], x[4], x[5]];
+    integrate(&body, &mut x, &Loads::default(), 1e-3, 100_000);
+    let (h1, t1) = inv(&x);
+    let dh = ((h1[0] - h0[0]).powi(2) + (h1[1] - h0[1]).powi(2) + (h1[2] - h0[2]).powi(2)).sqrt();
+    assert!(dh / hn < 1e-9, "angular momentum drift {:e}", dh / hn);
+    assert!(((t1 - t0) / t0).abs() < 1e-9, "energy drift {:e}", (t1 - t0) / t0);
+    // The body did tumble (the test is not trivially satisfied by a body at rest).
+    let dw = (0..3).map(|k| (x[3 + k] - w0[k]).abs()).fold(0.0, f64::max);
+    assert!(dw > 0.1, "rates barely changed: {dw}");
+}
+
+/// The same body with the products of inertia dropped does NOT conserve the true
+/// momentum: checks that the products enter the equations (guards the test above).
+#[test]
+fn products_of_inertia_matter() {
+    let (mp, _) = asymmetric_body();
+    let mut diag = mp.clone();
+    for r in 0..3 {
+        for c in 0..3 {
+            if r != c {
+                diag.inertia_kg_m2[r][c] = 0.0;
+            }
+        }
+    }
+    let x = state_from_flight(&FlightState { p_rad_s: 0.4, q_rad_s: 1.1, r_rad_s: -0.7, ..Default::default() });
+    let g = Gravity::Constant { g_m_s2: 0.0 };
+    let a = RigidBody::new(&mp, g, None).derivatives(&x, &Loads::default()).unwrap();
+    let b = RigidBody::new(&diag, g, None).derivatives(&x, &Loads::default()).unwrap();
+    assert!((a.omega_dot_rad_s2[0] - b.omega_dot_rad_s2[0]).abs() > 1e-3);
+}
+
+/// Free fall from rest in inverse-square gravity (radial Kepler problem): the time to
+/// fall from r0 to r is t = sqrt(r0^3/(2 mu)) [sqrt(x(1-x)) + acos(sqrt(x))], x = r/r0
+/// (e.g. Wikipedia "Radial trajectory", elliptic case with zero energy at r0), and
+/// v^2 = 2 mu (1/r - 1/r0). Tolerance 1e-9 relative (RK4 at dt = 10 ms on a smooth
+/// problem: error ~1e-14).
+#[test]
+fn free_fall_matches_inverse_square_solution() {
+    let (mp, _) = asymmetric_body();
+    let (g0, re) = (9.80665, 6_371_008.8);
+    let body = RigidBody::new(&mp, Gravity::InverseSquare { g0_m_s2: g0, radius_m: re }, None);
+    let h0 = 10_000.0;
+    let mut x = state_from_flight(&FlightState { h_m: h0, ..Default::default() });
+    integrate(&body, &mut x, &Loads::default(), 0.01, 3000);
+    let mu = g0 * re * re;
+    let r0 = re + h0;
+    let r = re - x[12];
+    let xr = r / r0;
+    let t = (r0 * r0 * r0 / (2.0 * mu)).sqrt() * ((xr * (1.0 - xr)).sqrt() + xr.sqrt().acos());
+    assert!(((t - 30.0) / 30.0).abs() < 1e-9, "t = {t}");
+    let v_exact = (2.0 * mu * (1.0 / r - 1.0 / r0)).sqrt();
+    assert!(((x[2] - v_exact) / v_exact).abs() < 1e-9, "v {} vs {v_exact}", x[2]);
+    // Constant g would have fallen 0.5 g0 t^2: inverse-square falls measurably less.
+    let fallen = h0 + x[12];
+    assert!(0.5 * g0 * 900.0 - fallen > 5.0, "fallen {fallen}");
+}
+
+/// Quaternion <-> Euler round trip and the DCM of a pure pitch (definition of the
+/// 3-2-1 rotation, Stevens & Lewis Eq. 1.3-20). Tolerance: rounding (1e-14).
+#[test]
+fn euler_quaternion_round_trip() {
+    let (phi, theta, psi) = (-1.0, 1.0, -1.0);
+    let c = dcm_body_from_ned(&quat_from_euler(phi, theta, psi));
+    let (a, b, d) = euler_from_dcm(&c);
+    assert!((a - phi).abs() < 1e-14 && (b - theta).abs() < 1e-14 && (d - psi).abs() < 1e-14);
+    let c = dcm_body_from_ned(&quat_from_euler(0.0, 0.3, 0.0));
+    assert!((c[0][2] + 0.3f64.sin()).abs() < 1e-15);
+}
+
+/// Bad mass data is rejected with the field named.
+#[test]
+fn rejects_negative_mass_and_indefinite_inertia() {
+    let p = Path::new("mass.toml");
+    let text = "units = \"si\"\nmass = -3.0\ncg = [0.0, 0.0, 0.0]\n[inertia]\nixx = 1.0\niyy = 1.0\nizz = 1.0\n";
+    let f: MassFile = lockstep::scenario::parse_toml(p, text).unwrap();
+    let e = MassProperties::from_file(&f, p).unwrap_err();
+    assert_eq!(e.field, "mass");
+    assert!(e.to_string().contains("mass.toml"));
+    let text = "units = \"si\"\nmass = 3.0\ncg = [0.0, 0.0, 0.0]\n[inertia]\nixx = 1.0\niyy = 1.0\nizz = 1.0\nixy = 2.0\n";
+    let f: MassFile = lockstep::scenario::parse_toml(p, text).unwrap();
+    let e = MassProperties::from_file(&f, p).unwrap_err();
+    assert_eq!(e.field, "inertia");
+    assert!(e.to_string().contains("positive definite"));
+}
