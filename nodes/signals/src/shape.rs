@@ -464,21 +464,22 @@ impl Signal {
                 ));
             }
         }
-        let raw: Raw = toml::Value::Table(rest.clone()).try_into().map_err(
-            |e: toml::de::Error| {
-                // serde's type errors do not say which key: find it by parsing each
-                // key alone (every key of Raw is optional).
-                let bad = rest.iter().find(|(k, v)| {
-                    let mut one = toml::Table::new();
-                    one.insert((*k).clone(), (*v).clone());
-                    toml::Value::Table(one).try_into::<Raw>().is_err()
-                });
-                SignalError::new(
-                    bad.map(|(k, _)| k.as_str()).unwrap_or(""),
-                    e.message().to_owned(),
-                )
-            },
-        )?;
+        let raw: Raw =
+            toml::Value::Table(rest.clone())
+                .try_into()
+                .map_err(|e: toml::de::Error| {
+                    // serde's type errors do not say which key: find it by parsing each
+                    // key alone (every key of Raw is optional).
+                    let bad = rest.iter().find(|(k, v)| {
+                        let mut one = toml::Table::new();
+                        one.insert((*k).clone(), (*v).clone());
+                        toml::Value::Table(one).try_into::<Raw>().is_err()
+                    });
+                    SignalError::new(
+                        bad.map(|(k, _)| k.as_str()).unwrap_or(""),
+                        e.message().to_owned(),
+                    )
+                })?;
         Self::from_raw(shape, raw)
     }
 

@@ -32,7 +32,11 @@ fn err(text: &str) -> SignalError {
 const EPS: f64 = 1e-12;
 
 fn close(a: f64, b: f64, tol: f64, what: &str) {
-    assert!((a - b).abs() <= tol, "{what}: got {a}, expected {b}, diff {}", (a - b).abs());
+    assert!(
+        (a - b).abs() <= tol,
+        "{what}: got {a}, expected {b}, diff {}",
+        (a - b).abs()
+    );
 }
 
 #[test]
@@ -82,10 +86,17 @@ fn edges_on_step_boundaries_switch_at_that_step() {
         if t < edge {
             below += 1;
         }
-        let s = sig(&format!("shape = \"step\"\nstart_s = {edge:?}\namplitude = 1.0"));
+        let s = sig(&format!(
+            "shape = \"step\"\nstart_s = {edge:?}\namplitude = 1.0"
+        ));
         assert_eq!(s.value(t), 1.0, "step at {edge} s, step {k}");
         let before = lockstep::scenario::stage_time(t0, dt, k - 1, 0.5);
-        assert_eq!(s.value(before), 0.0, "step at {edge} s, step {} stage 2", k - 1);
+        assert_eq!(
+            s.value(before),
+            0.0,
+            "step at {edge} s, step {} stage 2",
+            k - 1
+        );
     }
     // The case the tolerance is for does occur (else this test could not fail).
     assert!(below > 0);
@@ -97,13 +108,19 @@ fn sine_and_sum_of_sines_match_their_definitions() {
     let s = sig("shape = \"sine\"\nstart_s = 0.5\namplitude = 2.0\nfrequency_hz = 1.5\nphase_rad = 0.3\nduration_s = 4.0");
     assert_eq!(s.value(0.4), 0.0);
     for &t in &[0.5, 0.77, 1.0, 2.345, 4.4] {
-        close(s.value(t), 2.0 * (TAU * 1.5 * (t - 0.5) + 0.3).sin(), EPS, "sine");
+        close(
+            s.value(t),
+            2.0 * (TAU * 1.5 * (t - 0.5) + 0.3).sin(),
+            EPS,
+            "sine",
+        );
     }
     assert_eq!(s.value(4.5), 0.0);
 
     let m = sig("shape = \"sum_of_sines\"\namplitudes = [1.0, 0.5, 0.25]\nfrequencies_hz = [0.2, 1.1, 3.7]\nphases_rad = [0.0, 1.0, -2.0]");
     for &t in &[0.0, 0.3, 1.7, 9.9] {
-        let e = (TAU * 0.2 * t).sin() + 0.5 * (TAU * 1.1 * t + 1.0).sin()
+        let e = (TAU * 0.2 * t).sin()
+            + 0.5 * (TAU * 1.1 * t + 1.0).sin()
             + 0.25 * (TAU * 3.7 * t - 2.0).sin();
         close(m.value(t), e, EPS, "sum of sines");
     }
@@ -142,25 +159,46 @@ fn frequency(s: &Signal, tau: f64) -> f64 {
 
 #[test]
 fn chirp_instantaneous_frequency_at_start_and_end() {
-    let lin = sig("shape = \"chirp\"\namplitude = 1.0\nf0_hz = 0.2\nf1_hz = 8.0\nduration_s = 30.0");
+    let lin =
+        sig("shape = \"chirp\"\namplitude = 1.0\nf0_hz = 0.2\nf1_hz = 8.0\nduration_s = 30.0");
     close(frequency(&lin, 0.0), 0.2, 1e-8, "linear start");
     close(frequency(&lin, 30.0), 8.0, 1e-8, "linear end");
-    close(frequency(&lin, 15.0), 4.1, 1e-8, "linear middle (arithmetic mean)");
-    close(lin.chirp_frequency_hz(30.0).unwrap_or(0.0), 8.0, EPS, "stated end frequency");
+    close(
+        frequency(&lin, 15.0),
+        4.1,
+        1e-8,
+        "linear middle (arithmetic mean)",
+    );
+    close(
+        lin.chirp_frequency_hz(30.0).unwrap_or(0.0),
+        8.0,
+        EPS,
+        "stated end frequency",
+    );
 
     let log = sig("shape = \"chirp\"\namplitude = 1.0\nf0_hz = 0.2\nf1_hz = 8.0\nduration_s = 30.0\nsweep = \"logarithmic\"");
     close(frequency(&log, 0.0), 0.2, 1e-8, "log start");
     close(frequency(&log, 30.0), 8.0, 1e-8, "log end");
     // Logarithmic sweep: the frequency ratio over equal times is constant, so the middle
     // is the geometric mean and each quarter multiplies by (f1/f0)^(1/4) = 40^(1/4).
-    close(frequency(&log, 15.0), (0.2f64 * 8.0).sqrt(), 1e-8, "log middle (geometric mean)");
+    close(
+        frequency(&log, 15.0),
+        (0.2f64 * 8.0).sqrt(),
+        1e-8,
+        "log middle (geometric mean)",
+    );
     let q = 40f64.powf(0.25);
     for i in 0..4 {
         let a = frequency(&log, 7.5 * i as f64);
         let b = frequency(&log, 7.5 * (i + 1) as f64);
         close(b / a, q, 1e-7, "log quarter ratio");
     }
-    close(frequency(&log, 30.0) / frequency(&log, 0.0), 40.0, 1e-6, "log end/start ratio");
+    close(
+        frequency(&log, 30.0) / frequency(&log, 0.0),
+        40.0,
+        1e-6,
+        "log end/start ratio",
+    );
 }
 
 #[test]
@@ -170,7 +208,9 @@ fn one_minus_cosine_gust_peak_and_duration() {
     // (CS-25's 350 ft maximum), V = 214 m/s: duration 1 s.
     let (u_ds, h, v) = (10.0, 107.0, 214.0);
     let d = 2.0 * h / v;
-    let g = sig(&format!("shape = \"one_minus_cosine\"\nstart_s = 2.0\namplitude = {u_ds:?}\nduration_s = {d:?}"));
+    let g = sig(&format!(
+        "shape = \"one_minus_cosine\"\nstart_s = 2.0\namplitude = {u_ds:?}\nduration_s = {d:?}"
+    ));
     assert_eq!(g.value(1.9), 0.0);
     assert_eq!(g.value(2.0), 0.0);
     close(g.value(2.0 + d / 2.0), u_ds, EPS, "peak at mid-duration");
@@ -181,7 +221,9 @@ fn one_minus_cosine_gust_peak_and_duration() {
         close(g.value(2.0 + s / v), e, EPS, "profile vs distance");
     }
     // The peak is the maximum over the gust (sampled at 1 ms).
-    let max = (0..=1000).map(|i| g.value(2.0 + d * i as f64 / 1000.0)).fold(f64::MIN, f64::max);
+    let max = (0..=1000)
+        .map(|i| g.value(2.0 + d * i as f64 / 1000.0))
+        .fold(f64::MIN, f64::max);
     close(max, u_ds, EPS, "maximum");
 }
 
@@ -195,7 +237,9 @@ fn schedule_interpolates_the_table() {
     close(s.value(3.0), 0.0, EPS, "second segment middle");
     close(s.value(3.5), -1.0, EPS, "second segment 3/4");
     assert_eq!(s.value(10.0), -2.0);
-    let h = sig("shape = \"schedule\"\ntimes_s = [0.0, 1.0]\nvalues = [3.0, 5.0]\ninterpolation = \"hold\"");
+    let h = sig(
+        "shape = \"schedule\"\ntimes_s = [0.0, 1.0]\nvalues = [3.0, 5.0]\ninterpolation = \"hold\"",
+    );
     assert_eq!(h.value(0.99), 3.0);
     assert_eq!(h.value(1.0), 5.0);
 }
@@ -208,12 +252,21 @@ fn random_is_reproducible_and_order_independent() {
     let (t0, dt, n) = (0.0, 0.01, 2000u64);
     let fwd: Vec<f64> = (0..n).map(|k| a.value_at_step(t0, dt, k, 0.5)).collect();
     let same: Vec<f64> = (0..n).map(|k| b.value_at_step(t0, dt, k, 0.5)).collect();
-    let mut rev: Vec<f64> = (0..n).rev().map(|k| a.value_at_step(t0, dt, k, 0.5)).collect();
+    let mut rev: Vec<f64> = (0..n)
+        .rev()
+        .map(|k| a.value_at_step(t0, dt, k, 0.5))
+        .collect();
     rev.reverse();
     let other: Vec<f64> = (0..n).map(|k| c.value_at_step(t0, dt, k, 0.5)).collect();
     // Same seed: same bits; reverse evaluation order: same bits.
-    assert!(fwd.iter().zip(&same).all(|(x, y)| x.to_bits() == y.to_bits()));
-    assert!(fwd.iter().zip(&rev).all(|(x, y)| x.to_bits() == y.to_bits()));
+    assert!(fwd
+        .iter()
+        .zip(&same)
+        .all(|(x, y)| x.to_bits() == y.to_bits()));
+    assert!(fwd
+        .iter()
+        .zip(&rev)
+        .all(|(x, y)| x.to_bits() == y.to_bits()));
     // Different seed: different samples (all 400 hold periods differ; equal doubles
     // from independent 53-bit draws have probability ~2^-53 each).
     let differ = fwd.iter().zip(&other).filter(|(x, y)| x != y).count();
@@ -223,7 +276,11 @@ fn random_is_reproducible_and_order_independent() {
         let i = k / 5;
         let e = random::uniform(42, i);
         for &frac in &[0.0, 0.5, 1.0] {
-            let kk = if frac == 1.0 && k % 5 == 4 { continue } else { k };
+            let kk = if frac == 1.0 && k % 5 == 4 {
+                continue;
+            } else {
+                k
+            };
             assert_eq!(a.value_at_step(t0, dt, kk, frac), e, "step {k} frac {frac}");
         }
     }
@@ -242,7 +299,10 @@ fn random_mean_and_variance_are_within_statistical_bounds() {
         let mean = xs.iter().sum::<f64>() / nf;
         let var = xs.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / (nf - 1.0);
         // Lag-1 autocorrelation: 0 for independent samples, standard error 1/sqrt(N).
-        let r1 = xs.windows(2).map(|w| (w[0] - mean) * (w[1] - mean)).sum::<f64>()
+        let r1 = xs
+            .windows(2)
+            .map(|w| (w[0] - mean) * (w[1] - mean))
+            .sum::<f64>()
             / (nf - 1.0)
             / var;
         (mean, var, r1)
@@ -250,8 +310,14 @@ fn random_mean_and_variance_are_within_statistical_bounds() {
     let a = 2.0;
     let u = sig("shape = \"random\"\namplitude = 2.0\nseed = 12345\nhold_s = 1.0");
     let (m, v, r1) = stats(&|i| u.value(i as f64 + 0.5));
-    assert!(m.abs() < 5.0 * (a * a / 3.0 / nf).sqrt(), "uniform mean {m}");
-    assert!((v - a * a / 3.0).abs() < 5.0 * (4.0 * a.powi(4) / 45.0 / nf).sqrt(), "uniform variance {v}");
+    assert!(
+        m.abs() < 5.0 * (a * a / 3.0 / nf).sqrt(),
+        "uniform mean {m}"
+    );
+    assert!(
+        (v - a * a / 3.0).abs() < 5.0 * (4.0 * a.powi(4) / 45.0 / nf).sqrt(),
+        "uniform variance {v}"
+    );
     assert!(r1.abs() < 5.0 / nf.sqrt(), "uniform lag-1 correlation {r1}");
     // Uniform samples stay in [-A, A).
     assert!((0..n).all(|i| {
@@ -263,8 +329,14 @@ fn random_mean_and_variance_are_within_statistical_bounds() {
     let g = sig("shape = \"random\"\namplitude = 0.3\nseed = 987654321\nhold_s = 1.0\ndistribution = \"gaussian\"");
     let (m, v, r1) = stats(&|i| g.value(i as f64 + 0.5));
     assert!(m.abs() < 5.0 * s / nf.sqrt(), "gaussian mean {m}");
-    assert!((v - s * s).abs() < 5.0 * (2.0f64).sqrt() * s * s / nf.sqrt(), "gaussian variance {v}");
-    assert!(r1.abs() < 5.0 / nf.sqrt(), "gaussian lag-1 correlation {r1}");
+    assert!(
+        (v - s * s).abs() < 5.0 * (2.0f64).sqrt() * s * s / nf.sqrt(),
+        "gaussian variance {v}"
+    );
+    assert!(
+        r1.abs() < 5.0 / nf.sqrt(),
+        "gaussian lag-1 correlation {r1}"
+    );
 }
 
 #[test]
@@ -275,14 +347,23 @@ fn bad_signals_name_the_field() {
     assert!(e.message.contains("doublet"), "{e}");
 
     let e = err("shape = \"doublet\"\namplitude = 1.0\nduration_s = -1.0");
-    assert_eq!(e.to_string(), "duration_s: must be a positive number of s, got -1");
+    assert_eq!(
+        e.to_string(),
+        "duration_s: must be a positive number of s, got -1"
+    );
 
     let e = err("shape = \"doublet\"\namplitude = 1.0\nduration_s = 1.0\nf0_hz = 2.0");
     assert_eq!(e.field, "f0_hz");
-    assert!(e.message.contains("unknown field for shape 'doublet'"), "{e}");
+    assert!(
+        e.message.contains("unknown field for shape 'doublet'"),
+        "{e}"
+    );
 
     let e = err("shape = \"schedule\"\ntimes_s = [0.0, 2.0, 2.0]\nvalues = [0.0, 1.0, 2.0]");
-    assert_eq!(e.to_string(), "times_s[2]: times must be strictly increasing, but 2 s follows 2 s");
+    assert_eq!(
+        e.to_string(),
+        "times_s[2]: times must be strictly increasing, but 2 s follows 2 s"
+    );
 
     let e = err("shape = \"schedule\"\ntimes_s = [0.0, 2.0]\nvalues = [0.0]");
     assert_eq!(e.field, "values");
@@ -297,5 +378,8 @@ fn bad_signals_name_the_field() {
     assert_eq!(e.field, "hold_s");
 
     let e = err("shape = \"step\"\namplitude = \"big\"");
-    assert_eq!(e.to_string(), "amplitude: invalid type: string \"big\", expected f64");
+    assert_eq!(
+        e.to_string(),
+        "amplitude: invalid type: string \"big\", expected f64"
+    );
 }
