@@ -62,6 +62,10 @@
 //! | `one_minus_cosine` | `amplitude`, `duration_s`                                     | `A/2 (1 - cos(2 pi tau / d))` for tau <= d (the CS-25.341 discrete gust) |
 //!
 //! A `duration_s` marked `?` is optional: the signal is zero from `start_s + duration_s`.
+//! A module also takes `sampling = "stage"` (default: each RK4 stage sees the signal at
+//! its own time, a continuous-time input) or `"step"` (the value at the start of the step,
+//! held through its stages, as a frame-based simulator applies it); see [`Sampling`].
+//!
 //! A step gust is a `step` on a `gust` field. The random signal is the counter-based
 //! SplitMix64 sequence ([`random`]) indexed by (seed, sample index), so a sample never
 //! depends on the samples drawn before it; give each random channel its own seed.
@@ -101,7 +105,7 @@ pub mod shape;
 mod source;
 
 pub use shape::{Distribution, Interpolation, Shape, Signal, SignalError, Sweep};
-pub use source::{Channel, Source, SourceKind};
+pub use source::{Channel, Sampling, Source, SourceKind};
 
 use lockstep::{Discipline, Module, ModuleError, NodeConfig};
 use std::path::Path;

@@ -112,6 +112,20 @@ struct SourceParams {
     /// `[[node.params.channel]]`: `field = "..."` plus one signal's keys.
     #[serde(default)]
     channel: Vec<toml::Table>,
+    /// "stage" (default) or "step", see [`Sampling`].
+    #[serde(default)]
+    sampling: Option<String>,
+}
+
+/// When the signals are evaluated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Sampling {
+    /// At each RK4 stage's own time: a continuous-time input (a chirp keeps RK4's
+    /// fourth order; stage 4 of step k, at t_{k+1}, sees an edge placed at t_{k+1}).
+    Stage,
+    /// At the start of the step, held through its four stages: the input a frame-based
+    /// simulator (JSBSim, a Simulink block held in minor steps) applies over a frame.
+    Step,
 }
 
 /// One signal on one field.
@@ -130,6 +144,7 @@ pub struct Source {
     pub kind: SourceKind,
     pub base: [f64; MAX_FIELDS],
     pub channels: Vec<Channel>,
+    pub sampling: Sampling,
 }
 
 impl Source {
@@ -139,6 +154,16 @@ impl Source {
         let p: SourceParams = toml::Value::Table(params.clone())
             .try_into()
             .map_err(|e: toml::de::Error| SignalError::new("params", e.message().to_owned()))?;
+        let sampling = match p.sampling.as_deref().unwrap_or("stage") {
+            "stage" => Sampling::Stage,
+            "step" => Sampling::Step,
+            other => {
+                return Err(SignalError::new(
+                    "params.sampling",
+                    format!("unknown sampling '{other}' (known: stage, step)"),
+                ))
+            }
+        };
         let mut base = [0.0; MAX_FIELDS];
         let mut seen = [None::<&str>; MAX_FIELDS];
         for (name, v) in &p.base {
@@ -216,6 +241,7 @@ impl Source {
             kind,
             base,
             channels,
+            sampling,
         })
     }
 
@@ -250,7 +276,30 @@ impl Module for Source {
         _: &[f64],
         _: &Inputs<'_>,
     ) -> Result<Payload, ModuleError> {
+        Ok(self.message(self.sample_time(ctx)))
+    }
+}
+
+impl Source {
+    /// The time at which the signals are evaluated at `ctx`.
+    pub fn sample_time(&self, ctx: &Ctx) -> f64 {
         // ctx.t_s is t0 + (step + stage fraction) dt, computed from the integer step.
-        Ok(self.message(ctx.t_s))
+        match self.sampling {
+            Sampling::Stage => ctx.t_s,
+            // Ctx has no t0, so t_k is recovered as t_s - fraction dt: exact at stage 1,
+            // within an ulp or two of t_k at the others (edges are matched with a
+            // tolerance far above that, so piecewise-constant signals hold exactly).
+            Sampling::Step => {
+                let frac = lockstep::STAGE_FRACTION
+                    .get(usize::from(ctx.stage.saturating_sub(1)))
+                    .copied()
+                    .unwrap_or(0.0);
+                if frac == 0.0 {
+                    ctx.t_s
+                } else {
+                    ctx.t_s - frac * ctx.dt_s
+                }
+            }
+        }
     }
 }
