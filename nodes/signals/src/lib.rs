@@ -45,8 +45,8 @@
 //! ```
 //!
 //! Every channel takes `field`, `shape`, `start_s` (default 0) and `offset` (default 0;
-//! added at all times); the value is `offset + shape(t - start_s)`, and each shape is zero
-//! before its start. The shapes and their keys (`tau = t - start_s`):
+//! added at all times); the value is `offset + shape(t - start_s)`, and each shape but the
+//! schedule (which holds its first value) is zero before its start. The shapes and their keys (`tau = t - start_s`):
 //!
 //! | shape              | keys                                                          | value for tau >= 0 |
 //! |--------------------|---------------------------------------------------------------|--------------------|
@@ -62,7 +62,7 @@
 //! | `one_minus_cosine` | `amplitude`, `duration_s`                                     | `A/2 (1 - cos(2 pi tau / d))` for tau <= d (the CS-25.341 discrete gust) |
 //!
 //! A `duration_s` marked `?` is optional: the signal is zero from `start_s + duration_s`.
-//! A module also takes `sampling = "stage"` (default: each RK4 stage sees the signal at
+//! A module's `[node.params]` also takes `sampling = "stage"` (default: each RK4 stage sees the signal at
 //! its own time, a continuous-time input) or `"step"` (the value at the start of the step,
 //! held through its stages, as a frame-based simulator applies it); see [`Sampling`].
 //!
