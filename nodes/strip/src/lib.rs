@@ -1,1 +1,497 @@
-//! placeholder
+//! Strip-theory aerodynamics of an elastic wing, as a lockstep module of the
+//! aerodynamics family, and the linear (eigenvalue) models that check it.
+//!
+//! - [`theory`]: the loads of one thin-airfoil strip: steady, quasi-steady (Theodorsen
+//!   with C = 1 and apparent mass) and unsteady with R.T. Jones's approximation of
+//!   Wagner's function (two lag states per strip).
+//! - [`StripAero`]: the module. Input `motion` (`msgs::StripMotion`, from the elastic
+//!   node: plunge up, twist nose up and their rates at each strip's reference axis);
+//!   output `loads` (`msgs::StripLoads`: lift up, moment nose up about the reference
+//!   axis, and the apparent-mass coefficients of the structure's accelerations, so the
+//!   elastic node resolves the loop exactly). The Jones lag states belong to this module
+//!   and are integrated in the runner's RK4 stages.
+//! - [`linear`]: the same strips on a modal structure as a state-space matrix, its
+//!   eigenvalues, flutter and divergence speeds.
+//! - [`section`]: the Hodges & Pierce typical section in that form.
+//!
+//! # Scenario entry
+//!
+//! ```toml
+//! [[node]]
+//! name = "aero"
+//! discipline = "strip"
+//! module = "strip"
+//! inputs = { motion = "wing/strip_motion" }
+//! [node.params]
+//! model = "jones"            # "steady" | "quasi_steady" | "jones"
+//! rho_kg_m3 = 1.225
+//! speed_m_s = 120.0
+//! # either explicit strips ...
+//! [[node.params.strip]]
+//! y_m = 0.5                  # span station (documentation and checks only)
+//! semichord_m = 0.9144
+//! a = -0.34                  # reference (elastic) axis aft of mid-chord, semichords
+//! width_m = 1.0
+//! # ... or `[node.params.uniform]` with span_m, count, semichord_m, a (strips of equal
+//! # width centred on their stations, from root_y_m).
+//! # A tip store's own normal force (quasi-steady, at the store), on one strip:
+//! # [node.params.tip_store]
+//! # strip = 19, normal_force_slope_per_rad = 3.0, reference_area_m2 = 0.02, arm_ahead_m = 0.3
+//! ```
+//!
+//! # Example
+//!
+//! ```
+//! use strip::{StripAero, StripParams};
+//! let p: StripParams = toml::from_str(r#"
+//!     model = "quasi_steady"
+//!     rho_kg_m3 = 1.225
+//!     speed_m_s = 50.0
+//!     [[strip]]
+//!     y_m = 0.0
+//!     semichord_m = 0.5
+//!     a = 0.0
+//!     width_m = 1.0
+//! "#).unwrap();
+//! let m = StripAero::new(p).unwrap();
+//! // Lift at 0.01 rad of twist: q c 2 pi theta (thin-airfoil theory).
+//! let l = m.loads(&[0.0], &[0.0], &[0.01], &[0.0], &[]).unwrap();
+//! let q = 0.5 * 1.225 * 50.0 * 50.0;
+//! assert!((l.lift_n[0] - q * 1.0 * 2.0 * std::f64::consts::PI * 0.01).abs() < 1e-9);
+//! ```
+
+pub mod linear;
+pub mod section;
+pub mod theory;
+
+pub use theory::AeroModel;
+
+use lockstep::scenario::params;
+use lockstep::{Ctx, Discipline, InputSpec, Inputs, Module, ModuleError, NodeConfig, OutputSpec};
+use msgs::{Payload, PayloadKind, StripLoads, StripMotion};
+use serde::Deserialize;
+use std::f64::consts::PI;
+use std::path::Path;
+use theory::{Motion, Section};
+
+/// The discipline entry (to be merged into the aerodynamics node binary).
+pub const DISCIPLINE: Discipline = Discipline {
+    name: "strip",
+    binary: "asesim-strip",
+    modules: &["strip"],
+    build,
+};
+
+fn build(node: &NodeConfig, dir: &Path) -> Result<Box<dyn Module>, ModuleError> {
+    match node.module.as_str() {
+        "strip" => build_strip(node, dir),
+        other => Err(ModuleError::new(format!("unknown module '{other}'"))),
+    }
+}
+
+/// Builds the strip module from a node's `[node.params]` ([`StripParams`]).
+pub fn build_strip(node: &NodeConfig, _dir: &Path) -> Result<Box<dyn Module>, ModuleError> {
+    Ok(Box::new(StripAero::new(params(node)?)?))
+}
+
+fn two_pi() -> f64 {
+    2.0 * PI
+}
+
+/// Parameters of the strip module.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StripParams {
+    pub model: AeroModel,
+    pub rho_kg_m3: f64,
+    /// Free-stream airspeed, m/s.
+    pub speed_m_s: f64,
+    /// Section lift-curve slope, 1/rad (2 pi, thin-airfoil theory, if not given).
+    #[serde(default = "two_pi")]
+    pub lift_curve_slope_per_rad: f64,
+    /// Explicit strips, in the order of the elastic node's strips.
+    #[serde(default)]
+    pub strip: Vec<StripGeometry>,
+    /// Equal strips instead of an explicit list.
+    #[serde(default)]
+    pub uniform: Option<UniformStrips>,
+    #[serde(default)]
+    pub tip_store: Option<TipStore>,
+}
+
+/// One strip.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StripGeometry {
+    /// Span station of the strip's centre, m.
+    pub y_m: f64,
+    pub semichord_m: f64,
+    /// Reference (elastic) axis aft of mid-chord, in semichords (-1 leading edge).
+    pub a: f64,
+    pub width_m: f64,
+}
+
+/// `count` strips of equal width over `span_m` from `root_y_m`.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UniformStrips {
+    #[serde(default)]
+    pub root_y_m: f64,
+    pub span_m: f64,
+    pub count: usize,
+    pub semichord_m: f64,
+    pub a: f64,
+}
+
+/// A store's own aerodynamic normal force, quasi-steady, at its strip: N = q S CN_alpha
+/// (theta - h'/U), acting `arm_ahead_m` ahead of the strip's reference axis.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TipStore {
+    /// Index of the strip the store is attached to.
+    pub strip: usize,
+    pub normal_force_slope_per_rad: f64,
+    pub reference_area_m2: f64,
+    #[serde(default)]
+    pub arm_ahead_m: f64,
+}
+
+/// The strip-theory aerodynamics module.
+#[derive(Debug, Clone)]
+pub struct StripAero {
+    model: AeroModel,
+    rho: f64,
+    u: f64,
+    sections: Vec<Section>,
+    stations_m: Vec<f64>,
+    store: Option<TipStore>,
+}
+
+fn positive(name: &str, v: f64) -> Result<(), ModuleError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(ModuleError::new(format!(
+            "params.{name} must be finite and > 0, got {v}"
+        )))
+    }
+}
+
+impl StripAero {
+    pub fn new(p: StripParams) -> Result<Self, ModuleError> {
+        positive("rho_kg_m3", p.rho_kg_m3)?;
+        if !(p.speed_m_s.is_finite() && p.speed_m_s >= 0.0) {
+            return Err(ModuleError::new(format!(
+                "params.speed_m_s must be finite and >= 0, got {}",
+                p.speed_m_s
+            )));
+        }
+        positive("lift_curve_slope_per_rad", p.lift_curve_slope_per_rad)?;
+        let geoms: Vec<StripGeometry> = match (&p.uniform, p.strip.is_empty()) {
+            (Some(_), false) => {
+                return Err(ModuleError::new(
+                    "params: give either [[strip]] entries or [uniform], not both",
+                ))
+            }
+            (None, true) => {
+                return Err(ModuleError::new(
+                    "params: no strips: give [[strip]] entries or [uniform]",
+                ))
+            }
+            (None, false) => p.strip.clone(),
+            (Some(u), true) => {
+                positive("uniform.span_m", u.span_m)?;
+                if u.count == 0 {
+                    return Err(ModuleError::new("params.uniform.count must be at least 1"));
+                }
+                let w = u.span_m / u.count as f64;
+                (0..u.count)
+                    .map(|i| StripGeometry {
+                        y_m: u.root_y_m + (i as f64 + 0.5) * w,
+                        semichord_m: u.semichord_m,
+                        a: u.a,
+                        width_m: w,
+                    })
+                    .collect()
+            }
+        };
+        let mut sections = Vec::with_capacity(geoms.len());
+        for (i, g) in geoms.iter().enumerate() {
+            positive(&format!("strip[{i}].semichord_m"), g.semichord_m)?;
+            positive(&format!("strip[{i}].width_m"), g.width_m)?;
+            if !(g.a.is_finite() && (-1.0..=1.0).contains(&g.a)) {
+                return Err(ModuleError::new(format!(
+                    "params.strip[{i}].a (reference axis aft of mid-chord, semichords) must lie in [-1, 1], got {}",
+                    g.a
+                )));
+            }
+            if !g.y_m.is_finite() {
+                return Err(ModuleError::new(format!(
+                    "params.strip[{i}].y_m must be finite"
+                )));
+            }
+            sections.push(Section {
+                b_m: g.semichord_m,
+                a: g.a,
+                width_m: g.width_m,
+                cla_per_rad: p.lift_curve_slope_per_rad,
+            });
+        }
+        if let Some(s) = &p.tip_store {
+            if s.strip >= sections.len() {
+                return Err(ModuleError::new(format!(
+                    "params.tip_store.strip = {} but there are {} strips (indices from 0)",
+                    s.strip,
+                    sections.len()
+                )));
+            }
+            positive("tip_store.reference_area_m2", s.reference_area_m2)?;
+            if !(s.normal_force_slope_per_rad.is_finite() && s.arm_ahead_m.is_finite()) {
+                return Err(ModuleError::new("params.tip_store: values must be finite"));
+            }
+        }
+        Ok(Self {
+            model: p.model,
+            rho: p.rho_kg_m3,
+            u: p.speed_m_s,
+            stations_m: geoms.iter().map(|g| g.y_m).collect(),
+            sections,
+            store: p.tip_store,
+        })
+    }
+
+    pub fn sections(&self) -> &[Section] {
+        &self.sections
+    }
+
+    pub fn stations_m(&self) -> &[f64] {
+        &self.stations_m
+    }
+
+    pub fn model(&self) -> AeroModel {
+        self.model
+    }
+
+    fn motion_of(&self, m: &StripMotion) -> Result<Vec<Motion>, ModuleError> {
+        let n = self.sections.len();
+        for (name, v) in [
+            ("plunge_m", &m.plunge_m),
+            ("plunge_rate_m_s", &m.plunge_rate_m_s),
+            ("twist_rad", &m.twist_rad),
+            ("twist_rate_rad_s", &m.twist_rate_rad_s),
+        ] {
+            if v.len() != n {
+                return Err(ModuleError::new(format!(
+                    "input motion.{name} has {} strips, this module has {n}",
+                    v.len()
+                )));
+            }
+        }
+        Ok((0..n)
+            .map(|i| Motion {
+                h_m: m.plunge_m[i],
+                h_rate_m_s: m.plunge_rate_m_s[i],
+                theta_rad: m.twist_rad[i],
+                theta_rate_rad_s: m.twist_rate_rad_s[i],
+            })
+            .collect())
+    }
+
+    /// The loads for a given motion and lag states (`z`: two per strip for the Jones
+    /// model, in strip order; empty otherwise).
+    pub fn loads(
+        &self,
+        plunge_m: &[f64],
+        plunge_rate_m_s: &[f64],
+        twist_rad: &[f64],
+        twist_rate_rad_s: &[f64],
+        z: &[f64],
+    ) -> Result<StripLoads, ModuleError> {
+        let motion = StripMotion {
+            plunge_m: plunge_m.to_vec(),
+            plunge_rate_m_s: plunge_rate_m_s.to_vec(),
+            twist_rad: twist_rad.to_vec(),
+            twist_rate_rad_s: twist_rate_rad_s.to_vec(),
+        };
+        self.loads_of(&motion, z)
+    }
+
+    fn loads_of(&self, motion: &StripMotion, z: &[f64]) -> Result<StripLoads, ModuleError> {
+        let ms = self.motion_of(motion)?;
+        let nl = self.model.lag_states();
+        if z.len() != nl * self.sections.len() {
+            return Err(ModuleError::new(format!(
+                "{} lag states given, {} expected",
+                z.len(),
+                nl * self.sections.len()
+            )));
+        }
+        let n = self.sections.len();
+        let mut out = StripLoads {
+            lift_n: Vec::with_capacity(n),
+            moment_n_m: Vec::with_capacity(n),
+            lift_per_plunge_accel_kg: Vec::with_capacity(n),
+            lift_per_twist_accel_kg_m: Vec::with_capacity(n),
+            moment_per_plunge_accel_kg_m: Vec::with_capacity(n),
+            moment_per_twist_accel_kg_m2: Vec::with_capacity(n),
+        };
+        for (i, (s, m)) in self.sections.iter().zip(&ms).enumerate() {
+            let l = theory::loads(self.model, s, self.rho, self.u, m, &z[nl * i..nl * (i + 1)]);
+            let (mut lift, mut moment) = (l.lift_n, l.moment_n_m);
+            if let Some(st) = self.store.as_ref().filter(|st| st.strip == i) {
+                let alpha = if self.u > 0.0 {
+                    m.theta_rad - m.h_rate_m_s / self.u
+                } else {
+                    0.0
+                };
+                let nf = 0.5
+                    * self.rho
+                    * self.u
+                    * self.u
+                    * st.reference_area_m2
+                    * st.normal_force_slope_per_rad
+                    * alpha;
+                lift += nf;
+                moment += nf * st.arm_ahead_m;
+            }
+            out.lift_n.push(lift);
+            out.moment_n_m.push(moment);
+            out.lift_per_plunge_accel_kg.push(l.lift_per_h_accel_kg);
+            out.lift_per_twist_accel_kg_m
+                .push(l.lift_per_theta_accel_kg_m);
+            out.moment_per_plunge_accel_kg_m
+                .push(l.moment_per_h_accel_kg_m);
+            out.moment_per_twist_accel_kg_m2
+                .push(l.moment_per_theta_accel_kg_m2);
+        }
+        Ok(out)
+    }
+}
+
+impl Module for StripAero {
+    fn inputs(&self) -> Vec<InputSpec> {
+        vec![InputSpec::new("motion", PayloadKind::StripMotion)]
+    }
+    fn outputs(&self) -> Vec<OutputSpec> {
+        vec![OutputSpec::new("loads", PayloadKind::StripLoads, &[0])]
+    }
+    fn state_names(&self) -> Vec<String> {
+        let nl = self.model.lag_states();
+        (0..self.sections.len())
+            .flat_map(|i| (0..nl).map(move |j| format!("strip{i}_lag{}_m", j + 1)))
+            .collect()
+    }
+    fn initial_state(&self) -> Vec<f64> {
+        vec![0.0; self.model.lag_states() * self.sections.len()]
+    }
+    fn output(
+        &self,
+        _: usize,
+        _: &Ctx,
+        x: &[f64],
+        _: &[f64],
+        u: &Inputs<'_>,
+    ) -> Result<Payload, ModuleError> {
+        let motion = u.get_as::<StripMotion>(0)?;
+        Ok(self.loads_of(motion, x)?.into())
+    }
+    fn derivatives(
+        &self,
+        _: &Ctx,
+        x: &[f64],
+        _: &[f64],
+        u: &Inputs<'_>,
+        dx: &mut [f64],
+    ) -> Result<(), ModuleError> {
+        let nl = self.model.lag_states();
+        if nl == 0 {
+            return Ok(());
+        }
+        let ms = self.motion_of(u.get_as::<StripMotion>(0)?)?;
+        for (i, (s, m)) in self.sections.iter().zip(&ms).enumerate() {
+            theory::lag_rates(
+                self.model,
+                s,
+                self.u,
+                m,
+                &x[nl * i..nl * (i + 1)],
+                &mut dx[nl * i..nl * (i + 1)],
+            );
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    fn params(text: &str) -> StripParams {
+        toml::from_str(text).unwrap()
+    }
+
+    #[test]
+    fn bad_params_are_named() {
+        let base = "model = \"jones\"\nrho_kg_m3 = 1.2\nspeed_m_s = 10.0\n";
+        let e = StripAero::new(params(base)).unwrap_err();
+        assert!(e.0.contains("no strips"), "{e}");
+        let e = StripAero::new(params(&format!(
+            "{base}[[strip]]\ny_m = 0\nsemichord_m = -1\na = 0\nwidth_m = 1\n"
+        )))
+        .unwrap_err();
+        assert!(e.0.contains("strip[0].semichord_m"), "{e}");
+        let e = StripAero::new(params(&format!(
+            "{base}[uniform]\nspan_m = 2\ncount = 4\nsemichord_m = 1\na = 0\n[tip_store]\nstrip = 4\nnormal_force_slope_per_rad = 1\nreference_area_m2 = 1\n"
+        )))
+        .unwrap_err();
+        assert!(e.0.contains("tip_store.strip"), "{e}");
+        assert!(toml::from_str::<StripParams>(&format!("{base}speed = 3\n")).is_err());
+    }
+
+    #[test]
+    fn uniform_strips_tile_the_span() {
+        let m = StripAero::new(params(
+            "model = \"jones\"\nrho_kg_m3 = 1.2\nspeed_m_s = 10.0\n[uniform]\nspan_m = 6.0\ncount = 3\nsemichord_m = 1\na = -0.3\n",
+        ))
+        .unwrap();
+        assert_eq!(m.stations_m(), &[1.0, 3.0, 5.0]);
+        assert_eq!(m.state_names().len(), 6);
+        assert_eq!(m.state_names()[3], "strip1_lag2_m");
+    }
+
+    #[test]
+    fn tip_store_adds_its_normal_force() {
+        // N = q S CN_alpha alpha with alpha = theta - h'/U (quasi-steady, exact), moment
+        // N * arm about the reference axis.
+        let p = "model = \"steady\"\nrho_kg_m3 = 1.0\nspeed_m_s = 20.0\n[[strip]]\ny_m = 0\nsemichord_m = 0.5\na = 0\nwidth_m = 1\n";
+        let clean = StripAero::new(params(p)).unwrap();
+        let with = StripAero::new(params(&format!(
+            "{p}[tip_store]\nstrip = 0\nnormal_force_slope_per_rad = 3.0\nreference_area_m2 = 0.1\narm_ahead_m = 0.2\n"
+        )))
+        .unwrap();
+        let (a, b) = (
+            clean.loads(&[0.0], &[1.0], &[0.05], &[0.0], &[]).unwrap(),
+            with.loads(&[0.0], &[1.0], &[0.05], &[0.0], &[]).unwrap(),
+        );
+        let nf = 0.5 * 400.0 * 0.1 * 3.0 * (0.05 - 1.0 / 20.0);
+        assert!((b.lift_n[0] - a.lift_n[0] - nf).abs() < 1e-12);
+        let nf2 = 0.5 * 400.0 * 0.1 * 3.0 * 0.05;
+        let c = with.loads(&[0.0], &[0.0], &[0.05], &[0.0], &[]).unwrap();
+        let d = clean.loads(&[0.0], &[0.0], &[0.05], &[0.0], &[]).unwrap();
+        assert!((c.lift_n[0] - d.lift_n[0] - nf2).abs() < 1e-12);
+        assert!((c.moment_n_m[0] - d.moment_n_m[0] - 0.2 * nf2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn wrong_strip_count_in_motion_is_an_error() {
+        let m = StripAero::new(params(
+            "model = \"quasi_steady\"\nrho_kg_m3 = 1.2\nspeed_m_s = 10.0\n[uniform]\nspan_m = 6.0\ncount = 3\nsemichord_m = 1\na = -0.3\n",
+        ))
+        .unwrap();
+        let e = m
+            .loads(&[0.0; 2], &[0.0; 3], &[0.0; 3], &[0.0; 3], &[])
+            .unwrap_err();
+        assert!(e.0.contains("plunge_m has 2 strips"), "{e}");
+    }
+}

@@ -1,0 +1,301 @@
+//! The linear aeroelastic system of a modal structure with strip aerodynamics, as a
+//! state-space matrix, its eigenvalues, and the flutter and divergence speeds found on
+//! them. It uses the same strip formulas ([`crate::theory`]) as the lockstep module, so
+//! it is the eigenvalue reference for a time-domain run of the same model.
+//!
+//! Structure: `M q'' + D q' + K q = G`, with `G = sum over strips (phi_h L + phi_theta M)`
+//! (generalized forces, Eq. 26 of the paper). States `x = [q, q', z]` with two Jones lag
+//! states per strip (none for the steady and quasi-steady models). The apparent-mass
+//! part of the loads is moved to the mass side, as the elastic node does.
+
+use crate::theory::{lag_rates, loads, AeroModel, Motion, Section};
+use nalgebra::{Complex, DMatrix, DVector};
+
+/// The structure in generalized coordinates.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Structure {
+    pub mass: DMatrix<f64>,
+    pub damping: DMatrix<f64>,
+    pub stiffness: DMatrix<f64>,
+}
+
+impl Structure {
+    /// Normal modes: diagonal `M = diag(m_i)`, `K = diag(m_i w_i^2)`,
+    /// `D = diag(2 zeta_i m_i w_i)` (Eq. 24 of the paper).
+    pub fn modal(generalized_mass_kg: &[f64], omega_rad_s: &[f64], damping_ratio: &[f64]) -> Self {
+        let n = generalized_mass_kg.len();
+        let m = &generalized_mass_kg;
+        Self {
+            mass: DMatrix::from_fn(n, n, |i, j| if i == j { m[i] } else { 0.0 }),
+            stiffness: DMatrix::from_fn(n, n, |i, j| {
+                if i == j {
+                    m[i] * omega_rad_s[i].powi(2)
+                } else {
+                    0.0
+                }
+            }),
+            damping: DMatrix::from_fn(n, n, |i, j| {
+                if i == j {
+                    2.0 * damping_ratio.get(i).copied().unwrap_or(0.0) * m[i] * omega_rad_s[i]
+                } else {
+                    0.0
+                }
+            }),
+        }
+    }
+}
+
+/// One strip: its section and its motion per unit generalized coordinate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StripShape {
+    pub section: Section,
+    /// Plunge (up) at the reference axis per unit q_k, m.
+    pub plunge: Vec<f64>,
+    /// Twist (nose up) per unit q_k, rad.
+    pub twist: Vec<f64>,
+}
+
+/// Why a linear analysis failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LinearError {
+    #[error("strip {strip}: {what} has {got} entries, the structure has {n} coordinates")]
+    Shape {
+        strip: usize,
+        what: &'static str,
+        got: usize,
+        n: usize,
+    },
+    #[error("the structure's matrices are not square of one size")]
+    Matrices,
+    #[error("the mass matrix with apparent mass is singular")]
+    SingularMass,
+    #[error("the eigenvalues did not converge at U = {0} m/s")]
+    Eigen(f64),
+}
+
+/// A structure with strips in a flow of density `rho_kg_m3`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct System {
+    pub structure: Structure,
+    pub strips: Vec<StripShape>,
+    pub model: AeroModel,
+    pub rho_kg_m3: f64,
+}
+
+/// A flutter (or divergence) point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Crossing {
+    pub speed_m_s: f64,
+    /// Im(s) of the eigenvalue that crosses, rad/s (0 for divergence).
+    pub omega_rad_s: f64,
+}
+
+impl System {
+    fn n(&self) -> usize {
+        self.structure.mass.nrows()
+    }
+
+    fn check(&self) -> Result<(), LinearError> {
+        let n = self.n();
+        let s = &self.structure;
+        for m in [&s.mass, &s.damping, &s.stiffness] {
+            if m.nrows() != n || m.ncols() != n {
+                return Err(LinearError::Matrices);
+            }
+        }
+        for (i, st) in self.strips.iter().enumerate() {
+            for (what, v) in [("plunge", &st.plunge), ("twist", &st.twist)] {
+                if v.len() != n {
+                    return Err(LinearError::Shape {
+                        strip: i,
+                        what,
+                        got: v.len(),
+                        n,
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The number of states: 2n + lag states.
+    pub fn states(&self) -> usize {
+        2 * self.n() + self.model.lag_states() * self.strips.len()
+    }
+
+    /// The state matrix `A` of `x' = A x` at airspeed `u_m_s`, x = [q, q', z].
+    pub fn state_matrix(&self, u_m_s: f64) -> Result<DMatrix<f64>, LinearError> {
+        self.check()?;
+        let n = self.n();
+        let nl = self.model.lag_states();
+        let ns = self.states();
+        // Mass with apparent mass moved to the left-hand side.
+        let mut meff = self.structure.mass.clone();
+        for st in &self.strips {
+            let l = loads(
+                self.model,
+                &st.section,
+                self.rho_kg_m3,
+                u_m_s,
+                &Motion::default(),
+                &[0.0; 2],
+            );
+            for i in 0..n {
+                for j in 0..n {
+                    meff[(i, j)] -= st.plunge[i]
+                        * (l.lift_per_h_accel_kg * st.plunge[j]
+                            + l.lift_per_theta_accel_kg_m * st.twist[j])
+                        + st.twist[i]
+                            * (l.moment_per_h_accel_kg_m * st.plunge[j]
+                                + l.moment_per_theta_accel_kg_m2 * st.twist[j]);
+                }
+            }
+        }
+        let minv = meff.try_inverse().ok_or(LinearError::SingularMass)?;
+        let mut a = DMatrix::zeros(ns, ns);
+        for i in 0..n {
+            a[(i, n + i)] = 1.0;
+        }
+        // Column by column: the response of the (linear) loads and lag rates to a unit
+        // state.
+        for c in 0..ns {
+            let mut x = DVector::zeros(ns);
+            x[c] = 1.0;
+            let mut g = DVector::zeros(n);
+            for (k, st) in self.strips.iter().enumerate() {
+                let mut m = Motion::default();
+                for i in 0..n {
+                    m.h_m += st.plunge[i] * x[i];
+                    m.h_rate_m_s += st.plunge[i] * x[n + i];
+                    m.theta_rad += st.twist[i] * x[i];
+                    m.theta_rate_rad_s += st.twist[i] * x[n + i];
+                }
+                let z: Vec<f64> = (0..nl).map(|j| x[2 * n + nl * k + j]).collect();
+                let l = loads(self.model, &st.section, self.rho_kg_m3, u_m_s, &m, &z);
+                for i in 0..n {
+                    g[i] += st.plunge[i] * l.lift_n + st.twist[i] * l.moment_n_m;
+                }
+                if nl > 0 {
+                    let mut dz = [0.0; 2];
+                    lag_rates(self.model, &st.section, u_m_s, &m, &z, &mut dz);
+                    for j in 0..nl {
+                        a[(2 * n + nl * k + j, c)] = dz[j];
+                    }
+                }
+            }
+            let s = &self.structure;
+            let q = x.rows(0, n);
+            let qd = x.rows(n, n);
+            let rhs = g - &s.stiffness * q - &s.damping * qd;
+            let acc = &minv * rhs;
+            for i in 0..n {
+                a[(n + i, c)] = acc[i];
+            }
+        }
+        Ok(a)
+    }
+
+    /// The eigenvalues at `u_m_s`, sorted by increasing imaginary part.
+    pub fn eigenvalues(&self, u_m_s: f64) -> Result<Vec<Complex<f64>>, LinearError> {
+        let a = self.state_matrix(u_m_s)?;
+        let schur =
+            nalgebra::linalg::Schur::try_new(a, 1e-15, 100_000).ok_or(LinearError::Eigen(u_m_s))?;
+        let mut e: Vec<Complex<f64>> = schur.complex_eigenvalues().iter().copied().collect();
+        e.sort_by(|x, y| x.im.total_cmp(&y.im).then(x.re.total_cmp(&y.re)));
+        Ok(e)
+    }
+
+    /// The oscillatory eigenvalues (Im > 0) at `u_m_s`, by increasing frequency.
+    pub fn oscillatory(&self, u_m_s: f64) -> Result<Vec<Complex<f64>>, LinearError> {
+        let e = self.eigenvalues(u_m_s)?;
+        let scale = e.iter().map(|s| s.norm()).fold(0.0, f64::max);
+        Ok(e.into_iter().filter(|s| s.im > 1e-9 * scale).collect())
+    }
+
+    /// The least-damped oscillatory eigenvalue: (largest Re(s)/|s|, its Im(s)).
+    fn worst(&self, u_m_s: f64) -> Result<(f64, f64), LinearError> {
+        let e = self.oscillatory(u_m_s)?;
+        Ok(e.iter()
+            .map(|s| (s.re / s.norm(), s.im))
+            .fold(
+                (f64::NEG_INFINITY, 0.0),
+                |a, b| if b.0 > a.0 { b } else { a },
+            ))
+    }
+
+    /// The lowest speed in `(u_lo, u_hi]` at which an oscillatory eigenvalue reaches
+    /// Re(s) > 0: scanned in `n_scan` steps, then bisected to a relative 1e-12.
+    /// Undamped steady-flow systems sit at Re(s) = 0 up to flutter: a margin of 1e-10
+    /// of |s| separates rounding from instability.
+    pub fn flutter(
+        &self,
+        u_lo: f64,
+        u_hi: f64,
+        n_scan: usize,
+    ) -> Result<Option<Crossing>, LinearError> {
+        let unstable = |u: f64| -> Result<bool, LinearError> { Ok(self.worst(u)?.0 > 1e-10) };
+        let Some((mut lo, mut hi)) = bracket(u_lo, u_hi, n_scan, &unstable)? else {
+            return Ok(None);
+        };
+        while hi - lo > 1e-12 * hi {
+            let mid = 0.5 * (lo + hi);
+            if unstable(mid)? {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        Ok(Some(Crossing {
+            speed_m_s: hi,
+            omega_rad_s: self.worst(hi)?.1,
+        }))
+    }
+
+    /// The lowest speed in `(u_lo, u_hi]` at which a real eigenvalue crosses zero
+    /// (static divergence: the determinant of A changes sign there).
+    pub fn divergence(
+        &self,
+        u_lo: f64,
+        u_hi: f64,
+        n_scan: usize,
+    ) -> Result<Option<Crossing>, LinearError> {
+        let s0 = self.state_matrix(u_lo)?.determinant().signum();
+        let flipped = |u: f64| -> Result<bool, LinearError> {
+            Ok(self.state_matrix(u)?.determinant().signum() != s0)
+        };
+        let Some((mut lo, mut hi)) = bracket(u_lo, u_hi, n_scan, &flipped)? else {
+            return Ok(None);
+        };
+        while hi - lo > 1e-12 * hi {
+            let mid = 0.5 * (lo + hi);
+            if flipped(mid)? {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        Ok(Some(Crossing {
+            speed_m_s: hi,
+            omega_rad_s: 0.0,
+        }))
+    }
+}
+
+/// The first scan interval (lo, hi] where `pred` turns true.
+fn bracket(
+    u_lo: f64,
+    u_hi: f64,
+    n: usize,
+    pred: &dyn Fn(f64) -> Result<bool, LinearError>,
+) -> Result<Option<(f64, f64)>, LinearError> {
+    let n = n.max(1);
+    let mut prev = u_lo;
+    for i in 1..=n {
+        let u = u_lo + (u_hi - u_lo) * i as f64 / n as f64;
+        if pred(u)? {
+            return Ok(Some((prev, u)));
+        }
+        prev = u;
+    }
+    Ok(None)
+}
