@@ -7,9 +7,10 @@ use serde::{Deserialize, Serialize};
 /// A coordinator command, on [`crate::Topic::Control`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub enum Control {
-    /// Begin the run: steps `0..=last_step` (step `last_step` evaluates outputs only).
-    /// Repeated until every node reports running, so a late subscriber cannot miss it.
-    Start { last_step: u64 },
+    /// Begin the run: steps `0..=last_step` (step `last_step` evaluates outputs only),
+    /// of which steps `<= granted_step` may begin now. Repeated until every node reports
+    /// running, so that none can miss it.
+    Start { last_step: u64, granted_step: u64 },
     /// A node may begin any step `<= up_to_step` (real-time pacing).
     Grant { up_to_step: u64 },
     /// Stop at once and exit non-zero: something failed.

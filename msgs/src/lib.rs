@@ -39,6 +39,7 @@ mod aircraft;
 mod codec;
 mod control;
 mod elastic;
+mod fcs;
 mod flight;
 mod oscillator;
 mod topics;
@@ -47,6 +48,7 @@ pub use aircraft::{ControlInputs, Gust, PilotCommands, StripLoads, StripMotion};
 pub use codec::{decode, encode, CodecError};
 pub use control::{Control, NodePhase, Status};
 pub use elastic::ElasticMotion;
+pub use fcs::FcsSignals;
 pub use flight::{AeroLoads, BodyAccelerations, EngineOutput, RigidBodyState};
 pub use oscillator::{Force1D, MassState};
 pub use topics::{key, valid_name, Topic};
@@ -183,6 +185,7 @@ payloads! {
     BodyAccelerations,
     AeroLoads,
     EngineOutput,
+    FcsSignals,
 }
 
 fn flatten_numbers(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, f64)>) {

@@ -1,1 +1,137 @@
-fn main() {}
+//! `asesim`: the command line of the time-domain aeroservoelastic simulator.
+
+mod bench;
+mod launch;
+
+use anyhow::{bail, Result};
+use clap::{Parser, Subcommand};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+const EXAMPLES: &str = "\
+Examples:
+  asesim run configs/scenarios/oscillator.toml             # distributed, one process per node
+  asesim run configs/scenarios/oscillator.toml --in-process
+  asesim run configs/scenarios/oscillator.toml --realtime 1 --out recordings/osc.mcap
+  asesim check configs/scenarios/*.toml                    # check scenarios without running
+  asesim bench                                             # lockstep benchmark (BENCHMARKS.md)";
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "asesim",
+    version,
+    about = "Time-domain aeroservoelastic simulator: each discipline a node, coupled over zenoh under an RK4-staged lockstep.",
+    after_help = EXAMPLES
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Cmd,
+}
+
+#[derive(Debug, Subcommand)]
+enum Cmd {
+    /// Run a scenario and record every channel to MCAP.
+    #[command(after_help = EXAMPLES)]
+    Run {
+        /// The scenario file.
+        scenario: PathBuf,
+        /// The MCAP file to write (default: recordings/<run name>.mcap).
+        #[arg(long, value_name = "FILE.mcap")]
+        out: Option<PathBuf>,
+        /// Folder for the default recording name.
+        #[arg(long, value_name = "DIR", default_value = "recordings")]
+        out_dir: PathBuf,
+        /// Pace at this multiple of real time (default: as fast as possible).
+        #[arg(long, value_name = "X")]
+        realtime: Option<f64>,
+        /// Run every module in this process (the batch mode): the same recording.
+        #[arg(long)]
+        in_process: bool,
+        /// The run id (default: the scenario's run.name).
+        #[arg(long)]
+        run_id: Option<String>,
+        /// Seconds of heartbeat silence after which a node is taken as hung.
+        #[arg(long, default_value_t = 1.5)]
+        hang_timeout_s: f64,
+    },
+    /// Load and check scenario files (every module built, wiring and feedthrough
+    /// graph checked) without running them.
+    Check {
+        #[arg(required = true)]
+        scenarios: Vec<PathBuf>,
+    },
+    /// Benchmark the lockstep: steps per second in-process and distributed, the raw
+    /// zenoh round trip, and their ratio.
+    Bench(bench::BenchArgs),
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Cmd::Run {
+            scenario,
+            out,
+            out_dir,
+            realtime,
+            in_process,
+            run_id,
+            hang_timeout_s,
+        } => {
+            if let Some(x) = realtime {
+                if !(x.is_finite() && x > 0.0) {
+                    bail!("--realtime must be a positive multiple of real time, got {x}");
+                }
+                if in_process {
+                    bail!(
+                        "--realtime paces a distributed run; --in-process runs as fast as it can"
+                    );
+                }
+            }
+            let s = lockstep::Scenario::load(&scenario, asesim_nodes::DISCIPLINES)?;
+            let out = out.unwrap_or_else(|| out_dir.join(format!("{}.mcap", s.run().name)));
+            let l = launch::Launch {
+                scenario,
+                out,
+                realtime,
+                run_id,
+                hang_timeout_s,
+                quiet: false,
+            };
+            let o = if in_process {
+                launch::in_process(&l)?
+            } else {
+                launch::distributed(&l)?
+            };
+            println!("recording: {}", display(&o.out));
+            Ok(())
+        }
+        Cmd::Check { scenarios } => {
+            for p in &scenarios {
+                let s = lockstep::Scenario::load(p, asesim_nodes::DISCIPLINES)?;
+                println!(
+                    "{}: ok ({} nodes, {} steps of {} s, {} hops per stage)",
+                    p.display(),
+                    s.nodes.len(),
+                    s.last_step,
+                    s.run().dt_s,
+                    s.hops_per_stage
+                );
+            }
+            Ok(())
+        }
+        Cmd::Bench(a) => bench::run(&a),
+    }
+}
+
+fn display(p: &Path) -> String {
+    p.display().to_string()
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("asesim: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

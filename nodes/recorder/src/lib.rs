@@ -1,1 +1,409 @@
-//! recorder
+//! The recorder: writes every output channel of a run to MCAP.
+//!
+//! One MCAP channel per output topic (`/{node}/{port}`), JSON message encoding with a
+//! `jsonschema` schema per payload type, so Foxglove decodes it without plugins and any
+//! MCAP reader can check it. `log_time` and `publish_time` are the simulation time in
+//! ns. By default only step boundaries (stage 1) are recorded; `[record] stages = true`
+//! records every RK4 stage. Messages are written in (step, stage, channel) order
+//! whatever order they arrive in, so the same configuration gives the same file,
+//! in-process or distributed. Chunked with zstd, with summary and index; metadata
+//! `asesim` holds the scenario, the version and the git revision, and metadata
+//! `asesim.end` says how the run ended and how many steps are complete.
+//!
+//! ```no_run
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! use lockstep::{InProcess, Scenario};
+//! let scenario = Scenario::load("configs/scenarios/oscillator.toml".as_ref(), &[oscillator::DISCIPLINE])?;
+//! let mut rec = recorder::Recorder::create("recordings/osc.mcap".as_ref(), &scenario, &recorder::RunMeta::default())?;
+//! InProcess::new(&scenario)?.run(&mut rec)?;
+//! rec.finish(recorder::Ending::Complete)?;
+//! # Ok(()) }
+//! ```
+
+use lockstep::{Scenario, Sink};
+use mcap::records::{MessageHeader, Metadata};
+use mcap::{Compression, WriteOptions, Writer};
+use msgs::Payload;
+use std::collections::{BTreeMap, HashMap};
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+/// Why recording failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    #[error("{path}: {message}")]
+    Io { path: PathBuf, message: String },
+    #[error("{path}: MCAP: {message}")]
+    Mcap { path: PathBuf, message: String },
+    #[error("payload for {topic} at step {step}: {message}")]
+    Payload {
+        topic: String,
+        step: u64,
+        message: String,
+    },
+}
+
+/// What goes into the recording's metadata beside the scenario.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RunMeta {
+    pub run_id: String,
+    pub git_revision: String,
+    /// Further resolved configuration (e.g. aircraft files), name -> text.
+    pub extra: BTreeMap<String, String>,
+}
+
+/// How a run ended, written into the `asesim.end` metadata.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Ending {
+    Complete,
+    Aborted(String),
+}
+
+struct Channel {
+    id: u16,
+    topic: String,
+    sequence: u32,
+}
+
+/// An MCAP file being written.
+pub struct Recorder {
+    path: PathBuf,
+    writer: Option<Writer<BufWriter<File>>>,
+    channels: Vec<Channel>,
+    /// node index -> index of its first channel.
+    node_offset: Vec<usize>,
+    by_topic: HashMap<(String, String), usize>,
+    pending: BTreeMap<(u64, u8), Vec<Option<Vec<u8>>>>,
+    stages: bool,
+    t0_s: f64,
+    dt_s: f64,
+    last_step: u64,
+    /// Steps whose stage-1 messages are all written.
+    complete_steps: u64,
+    messages: u64,
+}
+
+impl std::fmt::Debug for Recorder {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Recorder")
+            .field("path", &self.path)
+            .field("messages", &self.messages)
+            .finish_non_exhaustive()
+    }
+}
+
+/// The git revision of the working tree at `dir` (`git rev-parse HEAD`, with `-dirty`
+/// when it has uncommitted changes), or `unknown` outside a git checkout.
+pub fn git_revision(dir: &Path) -> String {
+    let run = |args: &[&str]| {
+        std::process::Command::new("git")
+            .args(args)
+            .current_dir(dir)
+            .output()
+            .ok()
+            .filter(|o| o.status.success())
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_owned())
+    };
+    match run(&["rev-parse", "HEAD"]) {
+        Some(rev) if !rev.is_empty() => {
+            let dirty = run(&["status", "--porcelain", "--untracked-files=no"])
+                .is_some_and(|s| !s.is_empty());
+            if dirty {
+                format!("{rev}-dirty")
+            } else {
+                rev
+            }
+        }
+        _ => "unknown".to_owned(),
+    }
+}
+
+/// The MCAP topic of output `port` of `node`.
+pub fn topic(node: &str, port: &str) -> String {
+    format!("/{node}/{port}")
+}
+
+impl Recorder {
+    /// Creates `path` (and its folder) and writes the header, schemas, channels and
+    /// metadata of `scenario`.
+    pub fn create(path: &Path, scenario: &Scenario, meta: &RunMeta) -> Result<Self, RecordError> {
+        let io = |e: std::io::Error| RecordError::Io {
+            path: path.to_owned(),
+            message: e.to_string(),
+        };
+        let mc = |e: mcap::McapError| RecordError::Mcap {
+            path: path.to_owned(),
+            message: e.to_string(),
+        };
+        if let Some(dir) = path.parent() {
+            if !dir.as_os_str().is_empty() {
+                std::fs::create_dir_all(dir).map_err(io)?;
+            }
+        }
+        let file = File::create(path).map_err(io)?;
+        let mut w = WriteOptions::new()
+            .compression(Some(Compression::Zstd))
+            .profile("")
+            .library(format!("asesim {}", env!("CARGO_PKG_VERSION")))
+            .create(BufWriter::new(file))
+            .map_err(mc)?;
+        let mut schema_ids = BTreeMap::new();
+        let mut channels = Vec::new();
+        let mut node_offset = Vec::new();
+        let mut by_topic = HashMap::new();
+        let run_id = if meta.run_id.is_empty() {
+            scenario.run().name.clone()
+        } else {
+            meta.run_id.clone()
+        };
+        for n in &scenario.nodes {
+            node_offset.push(channels.len());
+            for o in &n.outputs {
+                let sid = match schema_ids.get(&o.kind) {
+                    Some(&id) => id,
+                    None => {
+                        let id = w
+                            .add_schema(
+                                &format!("asesim.{}", o.kind.name()),
+                                "jsonschema",
+                                o.kind.json_schema().as_bytes(),
+                            )
+                            .map_err(mc)?;
+                        schema_ids.insert(o.kind, id);
+                        id
+                    }
+                };
+                let t = topic(&n.config.name, &o.name);
+                let mut md = BTreeMap::new();
+                md.insert("node".to_owned(), n.config.name.clone());
+                md.insert("port".to_owned(), o.name.clone());
+                md.insert("discipline".to_owned(), n.config.discipline.clone());
+                md.insert(
+                    "zenoh_key".to_owned(),
+                    msgs::key(
+                        &run_id,
+                        msgs::Topic::Data {
+                            node: &n.config.name,
+                            port: &o.name,
+                        },
+                    ),
+                );
+                let id = w.add_channel(sid, &t, "json", &md).map_err(mc)?;
+                by_topic.insert((n.config.name.clone(), o.name.clone()), channels.len());
+                channels.push(Channel {
+                    id,
+                    topic: t,
+                    sequence: 0,
+                });
+            }
+        }
+        let mut md = BTreeMap::new();
+        md.insert(
+            "asesim_version".to_owned(),
+            env!("CARGO_PKG_VERSION").to_owned(),
+        );
+        md.insert("git_revision".to_owned(), meta.git_revision.clone());
+        md.insert("run_id".to_owned(), run_id);
+        md.insert(
+            "scenario_path".to_owned(),
+            scenario.path.display().to_string(),
+        );
+        md.insert("scenario".to_owned(), scenario.text.clone());
+        md.insert("dt_s".to_owned(), format!("{:?}", scenario.run().dt_s));
+        md.insert("t0_s".to_owned(), format!("{:?}", scenario.run().t0_s));
+        md.insert("last_step".to_owned(), scenario.last_step.to_string());
+        md.insert(
+            "record_stages".to_owned(),
+            scenario.file.record.stages.to_string(),
+        );
+        for (k, v) in &meta.extra {
+            md.insert(format!("config:{k}"), v.clone());
+        }
+        w.write_metadata(&Metadata {
+            name: "asesim".to_owned(),
+            metadata: md,
+        })
+        .map_err(mc)?;
+        Ok(Self {
+            path: path.to_owned(),
+            writer: Some(w),
+            channels,
+            node_offset,
+            by_topic,
+            pending: BTreeMap::new(),
+            stages: scenario.file.record.stages,
+            t0_s: scenario.run().t0_s,
+            dt_s: scenario.run().dt_s,
+            last_step: scenario.last_step,
+            complete_steps: 0,
+            messages: 0,
+        })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Number of messages written so far.
+    pub fn messages(&self) -> u64 {
+        self.messages
+    }
+
+    /// Steps whose boundary values are all written.
+    pub fn complete_steps(&self) -> u64 {
+        self.complete_steps
+    }
+
+    /// Whether every channel's value at the last step is written.
+    pub fn is_complete(&self) -> bool {
+        self.complete_steps > self.last_step
+    }
+
+    /// The channel index of output `port` of `node`, if it is recorded.
+    pub fn channel(&self, node: &str, port: &str) -> Option<usize> {
+        self.by_topic
+            .get(&(node.to_owned(), port.to_owned()))
+            .copied()
+    }
+
+    /// Records a value of channel `channel` at (step, stage). Stages other than 1 are
+    /// dropped unless stage recording is on.
+    pub fn record(
+        &mut self,
+        channel: usize,
+        step: u64,
+        stage: u8,
+        payload: &Payload,
+    ) -> Result<(), RecordError> {
+        if stage != 1 && !self.stages {
+            return Ok(());
+        }
+        let Some(ch) = self.channels.get(channel) else {
+            return Ok(());
+        };
+        let json = payload.to_json().map_err(|e| RecordError::Payload {
+            topic: ch.topic.clone(),
+            step,
+            message: e.to_string(),
+        })?;
+        let n = self.channels.len();
+        let slot = self
+            .pending
+            .entry((step, stage))
+            .or_insert_with(|| vec![None; n]);
+        slot[channel] = Some(json);
+        self.flush_complete()
+    }
+
+    fn flush_complete(&mut self) -> Result<(), RecordError> {
+        while let Some(entry) = self.pending.first_entry() {
+            if entry.get().iter().any(Option::is_none) {
+                break;
+            }
+            let ((step, stage), slot) = entry.remove_entry();
+            self.write_slot(step, stage, slot)?;
+            if stage == 1 {
+                self.complete_steps = self.complete_steps.max(step + 1);
+            }
+        }
+        Ok(())
+    }
+
+    fn write_slot(
+        &mut self,
+        step: u64,
+        stage: u8,
+        slot: Vec<Option<Vec<u8>>>,
+    ) -> Result<(), RecordError> {
+        let frac = lockstep::STAGE_FRACTION[usize::from(stage.clamp(1, 4) - 1)];
+        let t_s = lockstep::scenario::stage_time(self.t0_s, self.dt_s, step, frac);
+        // Simulation time in ns; MCAP times are unsigned, so a negative t0 is clamped.
+        let t_ns = (t_s * 1e9).round().max(0.0) as u64;
+        let Some(w) = self.writer.as_mut() else {
+            return Ok(());
+        };
+        for (ch, data) in self.channels.iter_mut().zip(slot) {
+            let Some(data) = data else { continue };
+            w.write_to_known_channel(
+                &MessageHeader {
+                    channel_id: ch.id,
+                    sequence: ch.sequence,
+                    log_time: t_ns,
+                    publish_time: t_ns,
+                },
+                &data,
+            )
+            .map_err(|e| RecordError::Mcap {
+                path: self.path.clone(),
+                message: e.to_string(),
+            })?;
+            ch.sequence = ch.sequence.wrapping_add(1);
+            self.messages += 1;
+        }
+        Ok(())
+    }
+
+    /// Writes what is pending (incomplete stages too, in order, when the run was cut
+    /// short), the `asesim.end` metadata, the summary and the index, and closes the
+    /// file. Safe to call more than once.
+    pub fn finish(&mut self, ending: Ending) -> Result<(), RecordError> {
+        let pending = std::mem::take(&mut self.pending);
+        for ((step, stage), slot) in pending {
+            self.write_slot(step, stage, slot)?;
+        }
+        let complete_steps = self.complete_steps;
+        let messages = self.messages;
+        let Some(mut w) = self.writer.take() else {
+            return Ok(());
+        };
+        let mc = |e: mcap::McapError| RecordError::Mcap {
+            path: self.path.clone(),
+            message: e.to_string(),
+        };
+        let mut md = BTreeMap::new();
+        let (status, reason) = match &ending {
+            Ending::Complete => ("complete", String::new()),
+            Ending::Aborted(r) => ("aborted", r.clone()),
+        };
+        md.insert("status".to_owned(), status.to_owned());
+        md.insert("reason".to_owned(), reason);
+        md.insert("complete_steps".to_owned(), complete_steps.to_string());
+        md.insert("messages".to_owned(), messages.to_string());
+        w.write_metadata(&Metadata {
+            name: "asesim.end".to_owned(),
+            metadata: md,
+        })
+        .map_err(mc)?;
+        w.finish().map_err(mc)?;
+        Ok(())
+    }
+}
+
+impl Drop for Recorder {
+    fn drop(&mut self) {
+        // A recorder dropped on an error path still leaves a readable file.
+        if self.writer.is_some() {
+            let _ = self.finish(Ending::Aborted(
+                "recorder dropped before the run ended".into(),
+            ));
+        }
+    }
+}
+
+impl Sink for Recorder {
+    fn message(
+        &mut self,
+        node: usize,
+        port: usize,
+        step: u64,
+        stage: u8,
+        payload: &Payload,
+    ) -> Result<(), String> {
+        let Some(&off) = self.node_offset.get(node) else {
+            return Err(format!("no node {node}"));
+        };
+        self.record(off + port, step, stage, payload)
+            .map_err(|e| e.to_string())
+    }
+}

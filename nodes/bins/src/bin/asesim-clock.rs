@@ -1,1 +1,3 @@
-fn main() {}
+fn main() -> std::process::ExitCode {
+    std::process::ExitCode::from(zbus::cli::clock_main(asesim_nodes::DISCIPLINES))
+}

@@ -1,0 +1,20 @@
+//! The node binaries of asesim, each a thin main over its discipline's library:
+//!
+//! | binary              | runs                                     |
+//! |---------------------|------------------------------------------|
+//! | `asesim-clock`      | the coordinator                          |
+//! | `asesim-recorder`   | the MCAP recorder                        |
+//! | `asesim-oscillator` | the `oscillator` discipline's nodes      |
+//! | `asesim-inputs`     | the `inputs` discipline (control inputs, gusts) |
+//!
+//! Every binary loads the whole scenario (to check it and its wiring), so each links
+//! every discipline's library; [`DISCIPLINES`] is that list.
+//!
+//! ```text
+//! asesim-oscillator --scenario configs/scenarios/oscillator.toml --node mass_a --connect tcp/127.0.0.1:7447
+//! ```
+
+use lockstep::Discipline;
+
+/// Every discipline this build of asesim knows.
+pub const DISCIPLINES: &[Discipline] = &[oscillator::DISCIPLINE, signals::DISCIPLINE];

@@ -1,0 +1,231 @@
+//! Running a scenario: distributed (one process per node, the coordinator and the
+//! recorder, over zenoh on loopback) or in-process (every module in this process).
+
+use anyhow::{anyhow, bail, Context, Result};
+use lockstep::{InProcess, Scenario};
+use nix::sys::signal::{kill, Signal};
+use nix::unistd::Pid;
+use recorder::{Ending, Recorder, RunMeta};
+use std::net::TcpListener;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// What to run and how.
+#[derive(Debug, Clone)]
+pub struct Launch {
+    pub scenario: PathBuf,
+    pub out: PathBuf,
+    pub realtime: Option<f64>,
+    pub run_id: Option<String>,
+    pub hang_timeout_s: f64,
+    pub quiet: bool,
+}
+
+/// The result of a run.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    pub steps: u64,
+    pub wall: Duration,
+    pub out: PathBuf,
+    pub messages: Option<u64>,
+}
+
+/// The folder of the node binaries: the one this executable is in.
+pub fn bin_dir() -> Result<PathBuf> {
+    let exe = std::env::current_exe().context("cannot find this executable's path")?;
+    Ok(exe.parent().map(Path::to_owned).unwrap_or_default())
+}
+
+fn free_port() -> Result<u16> {
+    let l = TcpListener::bind("127.0.0.1:0").context("cannot find a free loopback port")?;
+    Ok(l.local_addr()?.port())
+}
+
+struct Proc {
+    name: String,
+    child: Child,
+    status: Option<std::process::ExitStatus>,
+}
+
+/// Runs the scenario with every participant as its own process on this machine, in
+/// zenoh peer mode over loopback: the coordinator listens on a free port, every other
+/// process connects to it and listens on a port of its own, and gossip meshes them.
+pub fn distributed(l: &Launch) -> Result<Outcome> {
+    let s = Scenario::load(&l.scenario, asesim_nodes::DISCIPLINES)?;
+    let run_id = l.run_id.clone().unwrap_or_else(|| s.run().name.clone());
+    if !msgs::valid_name(&run_id) {
+        bail!("--run-id '{run_id}' is not a valid run id");
+    }
+    let bins = bin_dir()?;
+    for n in &s.nodes {
+        let b = bins.join(n.discipline.binary);
+        if !b.exists() {
+            bail!(
+                "node '{}' needs {}, which is not built (run `cargo build --release`)",
+                n.config.name,
+                b.display()
+            );
+        }
+    }
+    if let Some(dir) = l.out.parent() {
+        if !dir.as_os_str().is_empty() {
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("cannot create {}", dir.display()))?;
+        }
+    }
+    let port = free_port()?;
+    let hub = format!("tcp/127.0.0.1:{port}");
+    let scen = l.scenario.display().to_string();
+    let common = |c: &mut Command| {
+        c.args(["--scenario", &scen, "--run-id", &run_id]);
+    };
+    let peer = |c: &mut Command| {
+        c.args(["--connect", &hub, "--listen", "tcp/127.0.0.1:0"]);
+    };
+    let git = recorder::git_revision(l.scenario.parent().unwrap_or(Path::new(".")));
+
+    let interrupted = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&interrupted))?;
+    }
+
+    let mut procs: Vec<Proc> = Vec::new();
+    let mut spawn = |name: String, mut c: Command| -> Result<()> {
+        let child = c.spawn().with_context(|| format!("cannot start {name}"))?;
+        procs.push(Proc {
+            name,
+            child,
+            status: None,
+        });
+        Ok(())
+    };
+    let t0 = Instant::now();
+    let started: Result<()> = (|| {
+        let mut c = Command::new(bins.join("asesim-clock"));
+        common(&mut c);
+        c.args([
+            "--listen",
+            &hub,
+            "--hang-timeout-s",
+            &l.hang_timeout_s.to_string(),
+        ]);
+        if let Some(x) = l.realtime {
+            c.args(["--realtime", &x.to_string()]);
+        }
+        spawn("clock".into(), c)?;
+        let mut c = Command::new(bins.join("asesim-recorder"));
+        common(&mut c);
+        peer(&mut c);
+        c.args(["--out", &l.out.display().to_string(), "--git-rev", &git]);
+        spawn("recorder".into(), c)?;
+        for n in &s.nodes {
+            let mut c = Command::new(bins.join(n.discipline.binary));
+            common(&mut c);
+            peer(&mut c);
+            c.args(["--node", &n.config.name]);
+            spawn(n.config.name.clone(), c)?;
+        }
+        Ok(())
+    })();
+
+    let failed = supervise(&mut procs, &interrupted, started.is_err());
+    started?;
+    let wall = t0.elapsed();
+    if let Some(msg) = failed {
+        bail!("{msg}; recording (what was completed): {}", l.out.display());
+    }
+    Ok(Outcome {
+        steps: s.last_step,
+        wall,
+        out: l.out.clone(),
+        messages: None,
+    })
+}
+
+/// Waits for every process. When one fails or the user interrupts, gives the others
+/// a moment to end on their own (the coordinator aborts them and the recorder
+/// finalizes), then asks them to stop (SIGTERM), then kills. Returns the failure.
+fn supervise(procs: &mut [Proc], interrupted: &AtomicBool, already_failed: bool) -> Option<String> {
+    let mut failure: Option<String> =
+        already_failed.then(|| "a process could not be started".to_owned());
+    let mut since: Option<Instant> = already_failed.then(Instant::now);
+    let mut termed = false;
+    loop {
+        for p in procs.iter_mut() {
+            if p.status.is_none() {
+                if let Ok(Some(st)) = p.child.try_wait() {
+                    p.status = Some(st);
+                    if !st.success() && failure.is_none() {
+                        failure = Some(format!("{} exited with {st}", p.name));
+                        since = Some(Instant::now());
+                    }
+                }
+            }
+        }
+        if procs.iter().all(|p| p.status.is_some()) {
+            return failure;
+        }
+        if interrupted.load(Ordering::Relaxed) && since.is_none() {
+            failure = Some("interrupted".to_owned());
+            since = Some(Instant::now());
+        }
+        if let Some(t) = since {
+            let e = t.elapsed();
+            if e > Duration::from_secs(4) && !termed {
+                for p in procs.iter().filter(|p| p.status.is_none()) {
+                    if let Ok(pid) = i32::try_from(p.child.id()) {
+                        let _ = kill(Pid::from_raw(pid), Signal::SIGTERM);
+                    }
+                }
+                termed = true;
+            }
+            if e > Duration::from_secs(8) {
+                for p in procs.iter_mut().filter(|p| p.status.is_none()) {
+                    let _ = p.child.kill();
+                }
+            }
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// Runs every module of the scenario in this process over the in-process bus and
+/// writes the same recording as a distributed run.
+pub fn in_process(l: &Launch) -> Result<Outcome> {
+    let s = Scenario::load(&l.scenario, asesim_nodes::DISCIPLINES)?;
+    let run_id = l.run_id.clone().unwrap_or_else(|| s.run().name.clone());
+    let meta = RunMeta {
+        run_id,
+        git_revision: recorder::git_revision(l.scenario.parent().unwrap_or(Path::new("."))),
+        extra: Default::default(),
+    };
+    let t0 = Instant::now();
+    let mut rec = Recorder::create(&l.out, &s, &meta)?;
+    let r = InProcess::new(&s).and_then(|mut ip| ip.run(&mut rec));
+    let ending = match &r {
+        Ok(()) => Ending::Complete,
+        Err(e) => Ending::Aborted(e.to_string()),
+    };
+    rec.finish(ending)?;
+    let wall = t0.elapsed();
+    r.map_err(|e| anyhow!("{e}; recording (what was completed): {}", l.out.display()))?;
+    let summary = zbus::RunSummary {
+        steps: s.last_step,
+        sim_time_s: s.last_step as f64 * s.run().dt_s,
+        wall,
+        nodes: Vec::new(),
+        hops_per_stage: s.hops_per_stage,
+    };
+    if !l.quiet {
+        print!("{}", summary.render());
+    }
+    Ok(Outcome {
+        steps: s.last_step,
+        wall,
+        out: l.out.clone(),
+        messages: Some(rec.messages()),
+    })
+}

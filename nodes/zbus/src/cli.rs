@@ -1,0 +1,173 @@
+//! The command lines of the node, recorder and coordinator binaries, so that each
+//! binary is a thin main: `std::process::ExitCode::from(zbus::cli::node_main(...))`.
+
+use crate::session::ZenohArgs;
+use crate::{run_coordinator, run_node, run_recorder, CoordinatorOptions};
+use anyhow::{bail, Context, Result};
+use clap::Parser;
+use lockstep::{Discipline, Scenario};
+use std::path::PathBuf;
+use std::time::Duration;
+
+/// Options every participant binary takes.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RunArgs {
+    /// The scenario file (the same file every process of the run loads).
+    #[arg(long, value_name = "FILE")]
+    pub scenario: PathBuf,
+    /// The run id (topic keys carry it); defaults to the scenario's `run.name`.
+    #[arg(long)]
+    pub run_id: Option<String>,
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+}
+
+impl RunArgs {
+    /// Loads and checks the scenario; returns it with the run id to use.
+    pub fn load(&self, disciplines: &[Discipline]) -> Result<(Scenario, String)> {
+        let s = Scenario::load(&self.scenario, disciplines)?;
+        let id = self.run_id.clone().unwrap_or_else(|| s.run().name.clone());
+        if !msgs::valid_name(&id) {
+            bail!("--run-id '{id}' is not a valid run id (letters, digits, _ and -, not starting with _)");
+        }
+        Ok((s, id))
+    }
+}
+
+#[derive(Debug, Parser)]
+#[command(about = "Runs one node of an asesim scenario over zenoh.", version)]
+struct NodeCli {
+    /// The node of the scenario to run.
+    #[arg(long)]
+    node: String,
+    #[command(flatten)]
+    run: RunArgs,
+}
+
+/// `main` of a discipline's node binary: serves the nodes of `discipline`.
+pub fn node_main(disciplines: &[Discipline], discipline: &str) -> u8 {
+    let cli = NodeCli::parse();
+    let name = format!("{discipline}[{}]", cli.node);
+    report(
+        &name,
+        (|| {
+            let (s, id) = cli.run.load(disciplines)?;
+            let Some(n) = s.node(&cli.node) else {
+                bail!(
+                    "{}: the scenario has no node '{}'",
+                    s.path.display(),
+                    cli.node
+                );
+            };
+            if n.config.discipline != discipline {
+                bail!(
+                "node '{}' is of discipline '{}', served by {}, not by this binary ({discipline})",
+                cli.node,
+                n.config.discipline,
+                n.discipline.binary
+            );
+            }
+            run_node(&s, &cli.node, &id, &cli.run.zenoh)
+        })(),
+    )
+}
+
+#[derive(Debug, Parser)]
+#[command(about = "Records every channel of an asesim run to MCAP.", version)]
+struct RecorderCli {
+    /// The MCAP file to write.
+    #[arg(long, value_name = "FILE.mcap")]
+    out: PathBuf,
+    /// The git revision to store in the metadata (default: that of the scenario's folder).
+    #[arg(long)]
+    git_rev: Option<String>,
+    #[command(flatten)]
+    run: RunArgs,
+}
+
+/// `main` of the recorder binary.
+pub fn recorder_main(disciplines: &[Discipline]) -> u8 {
+    let cli = RecorderCli::parse();
+    report(
+        "recorder",
+        (|| {
+            let (s, id) = cli.run.load(disciplines)?;
+            let dir = s.path.parent().map(|p| p.to_owned()).unwrap_or_default();
+            let meta = recorder::RunMeta {
+                run_id: id.clone(),
+                git_revision: cli
+                    .git_rev
+                    .clone()
+                    .unwrap_or_else(|| recorder::git_revision(&dir)),
+                extra: Default::default(),
+            };
+            run_recorder(&s, &id, &cli.out, &meta, &cli.run.zenoh)
+                .with_context(|| format!("recording {}", cli.out.display()))
+        })(),
+    )
+}
+
+#[derive(Debug, Parser)]
+#[command(
+    about = "Coordinates an asesim run: waits for every node, starts, paces and ends it.",
+    version
+)]
+struct ClockCli {
+    /// Pace at this multiple of real time (default: as fast as possible).
+    #[arg(long, value_name = "X")]
+    realtime: Option<f64>,
+    /// Seconds to wait for every node to join.
+    #[arg(long, default_value_t = 60.0)]
+    join_timeout_s: f64,
+    /// Seconds of heartbeat silence after which a node is taken as hung.
+    #[arg(long, default_value_t = 1.5)]
+    hang_timeout_s: f64,
+    /// Run without a recorder.
+    #[arg(long)]
+    no_recorder: bool,
+    #[command(flatten)]
+    run: RunArgs,
+}
+
+/// `main` of the coordinator binary. Prints the run summary on stdout.
+pub fn clock_main(disciplines: &[Discipline]) -> u8 {
+    let cli = ClockCli::parse();
+    report(
+        "clock",
+        (|| {
+            let (s, id) = cli.run.load(disciplines)?;
+            if let Some(x) = cli.realtime {
+                if !(x.is_finite() && x > 0.0) {
+                    bail!("--realtime must be a positive multiple of real time, got {x}");
+                }
+            }
+            for (name, v) in [
+                ("--join-timeout-s", cli.join_timeout_s),
+                ("--hang-timeout-s", cli.hang_timeout_s),
+            ] {
+                if !(v.is_finite() && v > 0.0) {
+                    bail!("{name} must be a positive number of seconds, got {v}");
+                }
+            }
+            let opts = CoordinatorOptions {
+                realtime: cli.realtime,
+                join_timeout: Duration::from_secs_f64(cli.join_timeout_s),
+                hang_timeout: Duration::from_secs_f64(cli.hang_timeout_s),
+                recorder: !cli.no_recorder,
+            };
+            let summary = run_coordinator(&s, &id, &cli.run.zenoh, &opts)?;
+            print!("{}", summary.render());
+            Ok(())
+        })(),
+    )
+}
+
+fn report(name: &str, r: Result<()>) -> u8 {
+    match r {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("asesim {name}: error: {e:#}");
+            1
+        }
+    }
+}

@@ -1,0 +1,353 @@
+//! The coordinator: waits for every participant, starts the run, paces it, watches for
+//! death and hangs, and ends it. It does not sit in the data exchange.
+
+use crate::session::{decode_for_run, Endpoint, Event, ZenohArgs, COORDINATOR, RECORDER};
+use anyhow::{anyhow, Result};
+use lockstep::Scenario;
+use msgs::{encode, key, Control, Envelope, NodePhase, Payload, Status, Topic};
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
+use zenoh::Wait;
+
+/// How the coordinator runs a scenario.
+#[derive(Debug, Clone)]
+pub struct CoordinatorOptions {
+    /// `Some(x)`: pace at x times real time; `None`: as fast as possible.
+    pub realtime: Option<f64>,
+    /// How long to wait for every participant to join before giving up.
+    pub join_timeout: Duration,
+    /// A participant whose heartbeat is silent this long is taken as hung.
+    pub hang_timeout: Duration,
+    /// Whether a recorder takes part (and must be waited for).
+    pub recorder: bool,
+}
+
+impl Default for CoordinatorOptions {
+    fn default() -> Self {
+        Self {
+            realtime: None,
+            join_timeout: Duration::from_secs(60),
+            hang_timeout: Duration::from_millis(1500),
+            recorder: true,
+        }
+    }
+}
+
+/// One participant's figures at the end of a run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NodeFigures {
+    pub name: String,
+    pub compute: Duration,
+    pub wait: Duration,
+}
+
+/// What a completed run did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunSummary {
+    pub steps: u64,
+    pub sim_time_s: f64,
+    pub wall: Duration,
+    pub nodes: Vec<NodeFigures>,
+    pub hops_per_stage: usize,
+}
+
+impl RunSummary {
+    /// Simulated seconds per wall-clock second.
+    pub fn realtime_multiple(&self) -> f64 {
+        self.sim_time_s / self.wall.as_secs_f64().max(1e-12)
+    }
+
+    /// The summary table launch.sh prints.
+    pub fn render(&self) -> String {
+        let mut s = format!(
+            "steps {}  simulated {:.3} s  wall {:.3} s  {:.2}x real time  ({:.1} us/step, critical path {} hops/step)\n",
+            self.steps,
+            self.sim_time_s,
+            self.wall.as_secs_f64(),
+            self.realtime_multiple(),
+            self.wall.as_secs_f64() * 1e6 / self.steps.max(1) as f64,
+            4 * self.hops_per_stage
+        );
+        s.push_str(&format!(
+            "{:<16} {:>10} {:>10}\n",
+            "node", "computing", "waiting"
+        ));
+        let wall = self.wall.as_secs_f64().max(1e-12);
+        for n in &self.nodes {
+            s.push_str(&format!(
+                "{:<16} {:>9.1}% {:>9.1}%\n",
+                n.name,
+                100.0 * n.compute.as_secs_f64() / wall,
+                100.0 * n.wait.as_secs_f64() / wall
+            ));
+        }
+        s
+    }
+}
+
+struct Seen {
+    status: Option<Status>,
+    last_heard: Option<Instant>,
+    alive: bool,
+}
+
+/// Runs the coordinator of `scenario` as run `run_id`.
+pub fn run_coordinator(
+    scenario: &Scenario,
+    run_id: &str,
+    z: &ZenohArgs,
+    opts: &CoordinatorOptions,
+) -> Result<RunSummary> {
+    let mut ep = Endpoint::open(z, run_id, COORDINATOR)?;
+    ep.subscribe_status()?;
+    ep.watch_alive(None)?;
+    let ctl = ep.publisher(&key(run_id, Topic::Control))?;
+    ep.declare_alive()?;
+    let mut names: Vec<String> = scenario
+        .nodes
+        .iter()
+        .map(|n| n.config.name.clone())
+        .collect();
+    if opts.recorder {
+        names.push(RECORDER.to_owned());
+    }
+    let mut seen: BTreeMap<String, Seen> = names
+        .iter()
+        .map(|n| {
+            (
+                n.clone(),
+                Seen {
+                    status: None,
+                    last_heard: None,
+                    alive: false,
+                },
+            )
+        })
+        .collect();
+    let send = |c: Control| -> Result<()> {
+        ctl.put(encode(&Envelope::new(run_id, 0, 0, Payload::Control(c))))
+            .wait()
+            .map_err(|e| anyhow!("coordinator: publish command: {e}"))
+    };
+    let result = coordinate(&mut ep, scenario, opts, &mut seen, &send);
+    match &result {
+        Ok(_) => {
+            for _ in 0..3 {
+                send(Control::End)?;
+                std::thread::sleep(Duration::from_millis(20));
+            }
+        }
+        Err(e) => {
+            let reason = format!("{e:#}");
+            for _ in 0..3 {
+                let _ = send(Control::Abort {
+                    reason: reason.clone(),
+                });
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            // Let the recorder finalize its file before we go.
+            if opts.recorder {
+                let deadline = Instant::now() + Duration::from_secs(3);
+                while Instant::now() < deadline {
+                    let _ = pump(&mut ep, &mut seen, Duration::from_millis(50));
+                    if let Some(s) = seen.get(RECORDER) {
+                        let finished = s.status.as_ref().is_some_and(|st| {
+                            matches!(st.phase, NodePhase::Done | NodePhase::Failed)
+                        });
+                        if finished || !s.alive {
+                            break;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    ep.close();
+    result
+}
+
+fn pump(ep: &mut Endpoint, seen: &mut BTreeMap<String, Seen>, timeout: Duration) -> Result<()> {
+    let run = ep.run_id.clone();
+    let mut ev = ep.next(timeout)?;
+    while let Some(e) = ev {
+        match e {
+            Event::Status(bytes) => {
+                // A malformed heartbeat is a stranger's or a broken node's: ignore it
+                // rather than let it stop the run; hangs are caught by silence.
+                if let Ok(env) = decode_for_run(&run, &bytes, "heartbeat") {
+                    if let Payload::Status(st) = env.payload {
+                        if let Some(s) = seen.get_mut(&st.node) {
+                            s.last_heard = Some(Instant::now());
+                            s.status = Some(st);
+                        }
+                    }
+                }
+            }
+            Event::Alive { name, present } => {
+                if let Some(s) = seen.get_mut(&name) {
+                    s.alive = present;
+                    if present {
+                        s.last_heard.get_or_insert_with(Instant::now);
+                    }
+                }
+            }
+            Event::Data { .. } | Event::Control(_) => {}
+        }
+        ev = ep.rx.try_recv().ok();
+    }
+    Ok(())
+}
+
+fn phase(s: &Seen) -> Option<NodePhase> {
+    s.status.as_ref().map(|st| st.phase)
+}
+
+fn coordinate(
+    ep: &mut Endpoint,
+    scenario: &Scenario,
+    opts: &CoordinatorOptions,
+    seen: &mut BTreeMap<String, Seen>,
+    send: &dyn Fn(Control) -> Result<()>,
+) -> Result<RunSummary> {
+    let last_step = scenario.last_step;
+    let dt = scenario.run().dt_s;
+    // Join: every participant present and hearing every node it reads from.
+    let t_join = Instant::now();
+    loop {
+        if ep.signalled.load(std::sync::atomic::Ordering::Relaxed) {
+            return Err(anyhow!(
+                "coordinator stopped by a signal while nodes were joining"
+            ));
+        }
+        pump(ep, seen, Duration::from_millis(20))?;
+        if let Some((n, s)) = seen
+            .iter()
+            .find(|(_, s)| phase(s) == Some(NodePhase::Failed))
+        {
+            return Err(anyhow!(
+                "node '{n}' failed while joining: {}",
+                s.status
+                    .as_ref()
+                    .and_then(|x| x.error.clone())
+                    .unwrap_or_default()
+            ));
+        }
+        if seen
+            .values()
+            .all(|s| s.alive && phase(s) == Some(NodePhase::Ready))
+        {
+            break;
+        }
+        if t_join.elapsed() > opts.join_timeout {
+            let missing: Vec<String> = seen
+                .iter()
+                .filter(|(_, s)| !(s.alive && phase(s) == Some(NodePhase::Ready)))
+                .map(|(n, s)| match phase(s) {
+                    None => format!("{n} (never seen)"),
+                    Some(p) => format!("{n} ({p:?}: not yet hearing every node it reads from)"),
+                })
+                .collect();
+            return Err(anyhow!(
+                "not every node joined within {:.0} s: {}",
+                opts.join_timeout.as_secs_f64(),
+                missing.join(", ")
+            ));
+        }
+    }
+
+    // Start, repeated until every participant says it runs.
+    let t0 = Instant::now();
+    let granted = |now: Instant| -> u64 {
+        match opts.realtime {
+            None => last_step,
+            Some(x) => {
+                let k = (now.duration_since(t0).as_secs_f64() * x / dt).floor();
+                (k as u64).min(last_step)
+            }
+        }
+    };
+    let mut last_grant = granted(Instant::now());
+    send(Control::Start {
+        last_step,
+        granted_step: last_grant,
+    })?;
+    let mut last_start = Instant::now();
+    let mut all_running = false;
+    loop {
+        pump(
+            ep,
+            seen,
+            Duration::from_millis(if opts.realtime.is_some() { 2 } else { 20 }),
+        )?;
+        let now = Instant::now();
+        if ep.signalled.load(std::sync::atomic::Ordering::Relaxed) {
+            return Err(anyhow!("run stopped by a signal (Ctrl-C)"));
+        }
+        if !all_running {
+            all_running = seen
+                .values()
+                .all(|s| matches!(phase(s), Some(NodePhase::Running | NodePhase::Done)));
+            if !all_running && now.duration_since(last_start) > Duration::from_millis(100) {
+                send(Control::Start {
+                    last_step,
+                    granted_step: last_grant,
+                })?;
+                last_start = now;
+            }
+        }
+        let g = granted(now);
+        if g != last_grant {
+            send(Control::Grant { up_to_step: g })?;
+            last_grant = g;
+        }
+        for (n, s) in seen.iter() {
+            let st = s.status.as_ref();
+            if let Some(st) = st.filter(|st| st.phase == NodePhase::Failed) {
+                return Err(anyhow!(
+                    "node '{n}' failed at step {}: {}",
+                    st.step,
+                    st.error.clone().unwrap_or_default()
+                ));
+            }
+            let done = st.is_some_and(|st| st.phase == NodePhase::Done);
+            let at = st
+                .map(|st| format!("step {} stage {}", st.step, st.stage))
+                .unwrap_or_default();
+            if !s.alive && !done {
+                return Err(anyhow!(
+                    "node '{n}' died at {at} (its liveliness token was dropped: the process exited or its link is gone)"
+                ));
+            }
+            if let Some(h) = s.last_heard {
+                if now.duration_since(h) > opts.hang_timeout && !done {
+                    return Err(anyhow!(
+                        "node '{n}' stopped answering at {at}: no heartbeat for {:.1} s",
+                        now.duration_since(h).as_secs_f64()
+                    ));
+                }
+            }
+        }
+        if seen.values().all(|s| phase(s) == Some(NodePhase::Done)) {
+            let wall = t0.elapsed();
+            let nodes = seen
+                .iter()
+                .filter(|(n, _)| !n.starts_with('_'))
+                .map(|(n, s)| {
+                    let st = s.status.as_ref();
+                    NodeFigures {
+                        name: n.clone(),
+                        compute: Duration::from_nanos(st.map_or(0, |x| x.compute_ns)),
+                        wait: Duration::from_nanos(st.map_or(0, |x| x.wait_ns)),
+                    }
+                })
+                .collect();
+            return Ok(RunSummary {
+                steps: last_step,
+                sim_time_s: last_step as f64 * dt,
+                wall,
+                nodes,
+                hops_per_stage: scenario.hops_per_stage,
+            });
+        }
+    }
+}

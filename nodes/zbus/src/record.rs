@@ -1,0 +1,151 @@
+//! The recorder over zenoh: every data key of a run into one MCAP file, finalized on
+//! every way the run ends.
+
+use crate::session::{
+    decode_control, decode_for_run, Endpoint, Event, Hello, ZenohArgs, COORDINATOR, HELLO_PORT,
+    RECORDER,
+};
+use anyhow::{bail, Result};
+use lockstep::Scenario;
+use msgs::{Control, NodePhase};
+use recorder::{Ending, Recorder, RunMeta};
+use std::collections::BTreeSet;
+use std::path::Path;
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+
+/// Records run `run_id` of `scenario` into `out`. On success every step is in the
+/// file; on any failure the file is still finalized with what arrived, and the error
+/// says why the run ended.
+pub fn run_recorder(
+    scenario: &Scenario,
+    run_id: &str,
+    out: &Path,
+    meta: &RunMeta,
+    z: &ZenohArgs,
+) -> Result<()> {
+    let mut rec = Recorder::create(out, scenario, meta)?;
+    let mut ep = Endpoint::open(z, run_id, RECORDER)?;
+    ep.subscribe_all_data()?;
+    ep.subscribe_control()?;
+    ep.watch_alive(Some(COORDINATOR))?;
+    let nodes: BTreeSet<String> = scenario
+        .nodes
+        .iter()
+        .map(|n| n.config.name.clone())
+        .collect();
+    let mut hello = Hello::new(&ep, nodes)?;
+    ep.declare_alive()?;
+    ep.start_heartbeat()?;
+
+    let result = serve(&mut ep, &mut rec, &mut hello, &run_id.to_owned());
+    let ending = match &result {
+        Ok(()) => Ending::Complete,
+        Err(e) => Ending::Aborted(format!("{e:#}")),
+    };
+    let fin = rec.finish(ending);
+    ep.set_status(|s| {
+        s.step = rec.complete_steps();
+        match (&result, &fin) {
+            (Ok(()), Ok(())) => s.phase = NodePhase::Done,
+            (Err(e), _) => {
+                s.phase = NodePhase::Failed;
+                s.error = Some(format!("{e:#}"));
+            }
+            (_, Err(e)) => {
+                s.phase = NodePhase::Failed;
+                s.error = Some(e.to_string());
+            }
+        }
+    });
+    let _ = ep.publish_status_now();
+    if result.is_ok() && fin.is_ok() {
+        // Done: stay until the coordinator ends the run, so it hears we are done.
+        wait_for_end(&mut ep);
+    } else {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    ep.close();
+    fin?;
+    result
+}
+
+fn wait_for_end(ep: &mut Endpoint) {
+    let run = ep.run_id.clone();
+    for _ in 0..100 {
+        let _ = ep.publish_status_now();
+        match ep.next(Duration::from_millis(50)) {
+            Ok(Some(Event::Control(b))) => {
+                if matches!(
+                    decode_control(&run, &b),
+                    Ok(Control::End | Control::Abort { .. })
+                ) {
+                    return;
+                }
+            }
+            Ok(Some(Event::Alive { present: false, .. })) | Err(_) => return,
+            _ => {}
+        }
+        if ep.signalled.load(Ordering::Relaxed) {
+            return;
+        }
+    }
+}
+
+fn serve(ep: &mut Endpoint, rec: &mut Recorder, hello: &mut Hello, run: &String) -> Result<()> {
+    let mut started = false;
+    let mut coordinator_seen = false;
+    loop {
+        if ep.signalled.load(Ordering::Relaxed) {
+            bail!("recorder stopped by a signal");
+        }
+        if !started {
+            hello.tick(ep)?;
+            if hello.complete() && ep.status().phase == NodePhase::Joining {
+                ep.set_status(|s| s.phase = NodePhase::Ready);
+                ep.publish_status_now()?;
+            }
+        }
+        let mut ev = ep.next(Duration::from_millis(20))?;
+        while let Some(e) = ev {
+            match e {
+                Event::Data { node, port, bytes } => {
+                    if port == HELLO_PORT {
+                        hello.heard_from(&node);
+                    } else if let Some(ch) = rec.channel(&node, &port) {
+                        let env =
+                            decode_for_run(run, &bytes, &format!("message on {node}/{port}"))?;
+                        rec.record(ch, env.step, env.stage, &env.payload)?;
+                        if rec.is_complete() {
+                            return Ok(());
+                        }
+                    }
+                }
+                Event::Control(bytes) => match decode_control(run, &bytes)? {
+                    Control::Start { .. } => {
+                        if !started && hello.complete() {
+                            started = true;
+                            ep.set_status(|s| s.phase = NodePhase::Running);
+                            ep.publish_status_now()?;
+                        }
+                    }
+                    Control::Abort { reason } => bail!("run aborted: {reason}"),
+                    Control::End => {
+                        bail!("the coordinator ended the run before the recording was complete")
+                    }
+                    Control::Grant { .. } => {}
+                },
+                Event::Alive { present, .. } => {
+                    if present {
+                        coordinator_seen = true;
+                    } else if coordinator_seen {
+                        bail!("the coordinator went away");
+                    }
+                }
+                Event::Status(_) => {}
+            }
+            ev = ep.rx.try_recv().ok();
+        }
+        ep.set_status(|s| s.step = rec.complete_steps());
+    }
+}
