@@ -1,0 +1,164 @@
+//! The elastic-modal discipline of asesim: modal data (TOML, with a NASTRAN importer),
+//! a beam modal generator, and the `modal` module that integrates the modal equations
+//! of the paper (Eq. 24-26) under the lockstep.
+//!
+//! # Frames and signs
+//!
+//! Everything is in one structural frame: **x aft, y right (spanwise), z up**, SI units.
+//! A grid point moves by [T1, T2, T3] (m) and rotates by [R1, R2, R3] (rad, small, right
+//! hand about x, y, z). So R1 is the flap bending slope dz/dy, and R2 is the local twist,
+//! positive **nose up** (a rotation about +y raises the leading edge, on either wing).
+//! A strip's plunge is T3 at its reference axis (positive up) and its twist is R2; lift
+//! is positive up and the moment positive nose up, so the work is `L dh + M dtheta`.
+//! (The typical-section reference uses h positive down: w = -h here.)
+//!
+//! # Modal data format (`configs/modal/*.toml`)
+//!
+//! ```toml
+//! description = "where the modes came from"
+//!
+//! [[grid]]                       # grid points, positions in m
+//! name = "EA"
+//! position_m = [0.8, 0.0, 0.0]
+//!
+//! [[mode]]                       # one table per mode, in order (mode 1 first)
+//! name = "1"
+//! frequency_hz = 0.0634          # > 0
+//! generalized_mass_kg = 85.1     # phi^T M phi, > 0
+//! damping_ratio = 0.0            # zeta; or structural_damping_g (zeta = g/2)
+//! [mode.shape]                   # [T1, T2, T3, R1, R2, R3] per unit q; grids left
+//! EA = [0.0, 0.0, 1.0, 0.0, -0.41, 0.0]   # out do not move in this mode
+//!
+//! [[strip]]                      # aerodynamic strips, in the order of StripLoads
+//! name = "section"
+//! span_station_m = 0.0           # y of the strip centre
+//! width_m = 1.0                  # loads are per strip (N, N m), not per metre
+//! chord_m = 2.0
+//! leading_edge_x_m = 0.0
+//! reference_axis_x_m = 0.8       # elastic axis: plunge/twist given, moments taken here
+//! grid = "EA"                    # rigidly attached to a grid point, or
+//! # interpolate = ["N3", "N4"]   # linear between two grid points, then rigid offset
+//!
+//! [[sensor]]                     # points published on the `sensors` port
+//! name = "tip_accel"
+//! grid = "EA"                    # or interpolate = [..] with position_m
+//! position_m = [1.2, 0.0, 0.0]   # optional: rigid offset from the grid point
+//! ```
+//!
+//! A point attached to a grid point moves as `t + r x offset` (small rotations). Errors
+//! (a shape naming an unknown grid point, a non-positive frequency or generalized mass,
+//! more modes requested than the file holds) name the file and the field.
+//! [`ModalData::load`] reads a file; the strip crate can read the strips' geometry from
+//! it too ([`Strip::a`], [`Strip::semichord_m`]).
+//!
+//! Sources of modal data: [`typical_section_modes`] (the 2-DOF section),
+//! [`BeamModel::modes`] (beam finite elements) and [`nastran::import`] (a normal-modes
+//! punch file plus the f06 real-eigenvalue table).
+//!
+//! # The `modal` module
+//!
+//! ```toml
+//! [[node]]
+//! name = "wing"
+//! discipline = "elastic"
+//! module = "modal"
+//! inputs = { loads = "aero/strip_loads" }    # omit with aerodynamics = false
+//! [node.params]
+//! modal_file = "../modal/typical_section.toml"   # or beam_file = "../beams/goland.toml"
+//! # beam_set = "symmetric"       # for a centerline beam: symmetric | antisymmetric
+//! modes = [1, 2]                 # 1-based; or frequency_range_hz = [0.0, 40.0]; default all
+//! # damping_ratio = 0.02         # overrides the file's damping of every selected mode
+//! aerodynamics = true            # false: no `loads` input (free vibration)
+//! q0 = [0.01, 0.0]               # initial modal displacements (m or rad, see below)
+//! q_rate0_per_s = [0.0, 0.0]
+//! grid_output = true             # publish every grid point on `grids`
+//! cache = true                   # RRFLAG: reuse the preprocessing of an identical input
+//! # cache_dir = "../../target/asesim-cache"   # default $ASESIM_CACHE_DIR or <tmp>/asesim-cache
+//! ```
+//!
+//! States: `q_<mode>` then `q_rate_<mode>_per_s`. Outputs (no feedthrough: functions of
+//! the states only): `strips` ([`msgs::StripMotion`], per strip in file order), `sensors`
+//! and `grids` ([`msgs::ElasticMotion`]: modal q and q', and per point displacement,
+//! rotation and their rates). Input `loads` ([`msgs::StripLoads`]) enters only the
+//! derivatives:
+//!
+//! ```text
+//! K = M diag(w^2)                                         (Eq. 24)
+//! G = Phi_h^T L + Phi_theta^T M_ea                         (Eq. 26)
+//! (M - Phi^T A Phi) q'' = G - 2 zeta w M q' - K q          (Eq. 25)
+//! ```
+//!
+//! where A holds the strips' apparent-mass coefficients (`lift_per_plunge_accel_kg`,
+//! ...), which are linear in the structure's accelerations and are moved to the mass
+//! side exactly: there is no algebraic loop and no lag.
+//!
+//! The preprocessing (mode selection, beam eigen-solution if `beam_file`, the shapes at
+//! strips, sensors and grid points) is stored in the cache directory under a key that is
+//! a hash (FNV-1a) of the input file's bytes, the selection and this crate's version; a
+//! repeated run reads it back instead of recomputing (the paper's `SET RRFLAG=1`).
+//!
+//! # Mean axes: the coupling to the rigid body
+//!
+//! The elastic motion is measured from **mean axes**: body axes placed so that the
+//! elastic deformation has no net linear or angular momentum relative to them. With
+//! in-vacuo free-free modes (which are orthogonal to the rigid-body modes through the
+//! mass matrix) that holds by construction, and then:
+//!
+//! - the rigid-body equations are those of the rigid aircraft; the structure enters them
+//!   only through the aerodynamic loads of the deformed aircraft (the aerodynamics node
+//!   sums the strip loads into the total force and moment);
+//! - the modal equations are forced only by the generalized forces G; there is no
+//!   inertial coupling term with the rigid-body accelerations or rates;
+//! - the motion published here is relative to the mean axes: the aerodynamics node adds
+//!   the rigid-body velocities at each strip to get the local angle of attack;
+//! - neglected: the products of elastic and rigid motion (Coriolis and centrifugal
+//!   terms, gyroscopic coupling, changes of inertia with deformation), which is valid for
+//!   small deformations and body rates low compared to the elastic frequencies; the
+//!   rigid-body modes themselves are not in the modal file (frequency > 0);
+//! - cantilever modes (a clamped wing) are not free-free modes: they suit the
+//!   clamped-wing scenarios, not a free-flying aircraft. For the aircraft, use free-free
+//!   modes, e.g. [`BeamModel`] with `root = "centerline"` and the fuselage mass lumped
+//!   at the root, whose symmetric and antisymmetric sets leave out the rigid modes.
+//!
+//! # Example
+//!
+//! ```
+//! use elastic::{typical_section_modes, Elastic, TypicalSection};
+//! use lockstep::{Participant, Progress};
+//! let data = typical_section_modes(&TypicalSection::hodges_pierce()).unwrap();
+//! let m = Elastic::from_data(&data, false, vec![0.01, 0.0]).unwrap();
+//! let mut p = Participant::new("wing", Box::new(m), 0.0, 0.1, 100).unwrap();
+//! let mut out = Vec::new();
+//! assert_eq!(p.advance(&mut out).unwrap(), Progress::Finished);
+//! ```
+
+pub mod beam;
+mod eigen;
+pub mod modal;
+mod module;
+pub mod nastran;
+mod typical;
+
+pub use beam::{BeamModel, BeamSet, Root};
+pub use eigen::generalized_eigen;
+pub use modal::{Grid, ModalData, Mode, ModeSelection, Sensor, Strip};
+pub use module::{fnv1a64, Elastic, ModalParams, Prepared};
+pub use typical::{typical_section_modes, TypicalSection};
+
+use lockstep::{Discipline, Module, ModuleError, NodeConfig};
+use std::path::Path;
+
+/// The discipline entry for the scenario loader and the node binary.
+pub const DISCIPLINE: Discipline = Discipline {
+    name: "elastic",
+    binary: "asesim-elastic",
+    modules: &["modal"],
+    build,
+};
+
+fn build(node: &NodeConfig, dir: &Path) -> Result<Box<dyn Module>, ModuleError> {
+    match node.module.as_str() {
+        "modal" => Ok(Box::new(Elastic::from_node(node, dir)?)),
+        other => Err(ModuleError::new(format!("unknown module '{other}'"))),
+    }
+}

@@ -1,0 +1,505 @@
+//! The elastic-modal module: n of N modes, K = M w^2 (Eq. 24), modal equations
+//! (Eq. 25) forced by G = Phi^T P (Eq. 26), with the aerodynamic apparent mass moved to
+//! the mass side. Preprocessing is cached (the paper's RRFLAG).
+
+use crate::beam::{BeamModel, BeamSet};
+use crate::modal::{Attachment, ModalData, ModeSelection};
+use lockstep::scenario::params;
+use lockstep::{ConfigError, Ctx, InputSpec, Inputs, Module, ModuleError, NodeConfig, OutputSpec};
+use msgs::{ElasticMotion, Payload, PayloadKind, StripLoads, StripMotion};
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// `[node.params]` of a `modal` node (see the crate docs for an example).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModalParams {
+    /// A modal file (format of [`ModalData`]), relative to the scenario's folder, or
+    pub modal_file: Option<String>,
+    /// a beam file (format of [`BeamModel`]) whose modes are computed at load (and
+    /// cached).
+    pub beam_file: Option<String>,
+    /// For a beam on a centerline: which set ("symmetric" or "antisymmetric").
+    pub beam_set: Option<BeamSet>,
+    /// 1-based mode numbers to keep, or
+    pub modes: Option<Vec<usize>>,
+    /// keep the modes in [lo, hi] Hz. Neither: all modes of the file.
+    pub frequency_range_hz: Option<[f64; 2]>,
+    /// Overrides every selected mode's damping ratio.
+    pub damping_ratio: Option<f64>,
+    /// Whether the node takes `StripLoads` on input `loads` (false: free vibration).
+    #[serde(default = "yes")]
+    pub aerodynamics: bool,
+    /// Initial modal displacements of the selected modes (missing entries are 0).
+    #[serde(default)]
+    pub q0: Vec<f64>,
+    #[serde(default)]
+    pub q_rate0_per_s: Vec<f64>,
+    /// Publish the motion of every grid point on port `grids`.
+    #[serde(default = "yes")]
+    pub grid_output: bool,
+    /// Cache the preprocessing keyed by a hash of its inputs (RRFLAG).
+    #[serde(default = "yes")]
+    pub cache: bool,
+    /// Where the cache lives (relative to the scenario's folder); default
+    /// `$ASESIM_CACHE_DIR`, else `<system temp>/asesim-cache`.
+    pub cache_dir: Option<String>,
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// Everything the time loop needs, computed once from the modal data (and cached).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Prepared {
+    pub key: String,
+    pub mode_names: Vec<String>,
+    pub omega_rad_s: Vec<f64>,
+    pub generalized_mass_kg: Vec<f64>,
+    pub zeta: Vec<f64>,
+    /// Per strip, per selected mode: plunge (T3, up) and twist (R2, nose up).
+    pub strip_plunge: Vec<Vec<f64>>,
+    pub strip_twist: Vec<Vec<f64>>,
+    /// Per sensor / grid point: 6 rows of n (T1 T2 T3 R1 R2 R3 per unit q).
+    pub sensor_shapes: Vec<[Vec<f64>; 6]>,
+    pub grid_shapes: Vec<[Vec<f64>; 6]>,
+}
+
+const CACHE_FORMAT: &str = "asesim-elastic-prepared-1";
+
+/// FNV-1a, 64 bit: a hash that is the same on every machine and Rust release.
+pub fn fnv1a64(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= u64::from(*b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+fn shapes_at(data: &ModalData, sel: &[usize], at: &Attachment) -> [Vec<f64>; 6] {
+    let mut rows: [Vec<f64>; 6] = Default::default();
+    for &m in sel {
+        let s = data.point_shape(m, at);
+        for k in 0..6 {
+            rows[k].push(s[k]);
+        }
+    }
+    rows
+}
+
+impl Prepared {
+    /// The preprocessing of the selected modes of `data` (`file` names it in errors).
+    pub fn compute(
+        data: &ModalData,
+        sel: &[usize],
+        file: &Path,
+        key: String,
+    ) -> Result<Self, ConfigError> {
+        let strips = data.strip_attachments(file)?;
+        let sensors = data.sensor_attachments(file)?;
+        let mut strip_plunge = Vec::new();
+        let mut strip_twist = Vec::new();
+        for a in &strips {
+            let s = shapes_at(data, sel, a);
+            strip_plunge.push(s[2].clone());
+            strip_twist.push(s[4].clone());
+        }
+        let sensor_shapes = sensors.iter().map(|a| shapes_at(data, sel, a)).collect();
+        let grid_shapes = (0..data.grids.len())
+            .map(|g| {
+                shapes_at(
+                    data,
+                    sel,
+                    &Attachment {
+                        grids: vec![(g, 1.0)],
+                        offset_m: [0.0; 3],
+                    },
+                )
+            })
+            .collect();
+        Ok(Self {
+            key,
+            mode_names: sel.iter().map(|&i| data.modes[i].name.clone()).collect(),
+            omega_rad_s: sel.iter().map(|&i| data.modes[i].omega_rad_s()).collect(),
+            generalized_mass_kg: sel
+                .iter()
+                .map(|&i| data.modes[i].generalized_mass_kg)
+                .collect(),
+            zeta: sel.iter().map(|&i| data.modes[i].zeta()).collect(),
+            strip_plunge,
+            strip_twist,
+            sensor_shapes,
+            grid_shapes,
+        })
+    }
+}
+
+/// The elastic-modal module. States: q (n) then dq/dt (n).
+#[derive(Debug, Clone)]
+pub struct Elastic {
+    prep: Prepared,
+    aerodynamics: bool,
+    grid_output: bool,
+    q0: Vec<f64>,
+    qd0: Vec<f64>,
+    /// Whether the preprocessing came from the cache (a repeated run).
+    pub from_cache: bool,
+    /// Where the cache file is (if caching).
+    pub cache_file: Option<PathBuf>,
+    /// Number of strips / sensors (for checking the loads' lengths).
+    n_strips: usize,
+}
+
+fn resolve(dir: &Path, p: &str) -> PathBuf {
+    let p = Path::new(p);
+    if p.is_absolute() {
+        p.to_owned()
+    } else {
+        dir.join(p)
+    }
+}
+
+fn cfg(e: ConfigError) -> ModuleError {
+    ModuleError::new(e.to_string())
+}
+
+impl Elastic {
+    /// Builds the module from its params; relative paths are taken from `dir`.
+    pub fn from_params(p: &ModalParams, dir: &Path) -> Result<Self, ModuleError> {
+        let sel = match (&p.modes, &p.frequency_range_hz) {
+            (Some(_), Some(_)) => {
+                return Err(ModuleError::new(
+                    "params: give modes or frequency_range_hz, not both",
+                ))
+            }
+            (Some(ix), None) => ModeSelection::Indices(ix.clone()),
+            (None, Some([lo, hi])) => {
+                if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+                    return Err(ModuleError::new(format!(
+                        "params.frequency_range_hz: [{lo}, {hi}] is not an interval of Hz"
+                    )));
+                }
+                ModeSelection::FrequencyRange(*lo, *hi)
+            }
+            (None, None) => ModeSelection::All,
+        };
+        if let Some(z) = p.damping_ratio {
+            if !(z.is_finite() && (0.0..1.0).contains(&z)) {
+                return Err(ModuleError::new(format!(
+                    "params.damping_ratio must be in [0, 1), got {z}"
+                )));
+            }
+        }
+        // The cache key covers every input of the preprocessing: the file's bytes, the
+        // beam set, the selection, and this crate's version.
+        let (file, text) = match (&p.modal_file, &p.beam_file) {
+            (Some(f), None) => (resolve(dir, f), "modal"),
+            (None, Some(f)) => (resolve(dir, f), "beam"),
+            _ => {
+                return Err(ModuleError::new(
+                    "params: give exactly one of modal_file and beam_file",
+                ))
+            }
+        };
+        let bytes = std::fs::read(&file)
+            .map_err(|e| ModuleError::new(format!("{}: cannot read: {e}", file.display())))?;
+        let key_text = format!(
+            "{CACHE_FORMAT}|{}|{text}|{:?}|{:?}|{:?}|{}",
+            env!("CARGO_PKG_VERSION"),
+            p.beam_set,
+            p.modes,
+            p.frequency_range_hz,
+            fnv1a64(&bytes)
+        );
+        let key = format!("{:016x}", fnv1a64(key_text.as_bytes()));
+        let cache_file = if p.cache {
+            let d = match &p.cache_dir {
+                Some(c) => resolve(dir, c),
+                None => std::env::var_os("ASESIM_CACHE_DIR")
+                    .map(PathBuf::from)
+                    .unwrap_or_else(|| std::env::temp_dir().join("asesim-cache")),
+            };
+            Some(d.join(format!("elastic-{key}.json")))
+        } else {
+            None
+        };
+        let cached = cache_file
+            .as_ref()
+            .and_then(|c| std::fs::read(c).ok())
+            .and_then(|b| serde_json::from_slice::<Prepared>(&b).ok())
+            .filter(|pr| pr.key == key);
+        let from_cache = cached.is_some();
+        let mut prep = match cached {
+            Some(pr) => pr,
+            None => {
+                let text = String::from_utf8(bytes)
+                    .map_err(|_| ModuleError::new(format!("{}: not UTF-8 text", file.display())))?;
+                let data = if p.beam_file.is_some() {
+                    let beam = BeamModel::parse(&file, &text).map_err(cfg)?;
+                    let set = p.beam_set.unwrap_or(BeamSet::Symmetric);
+                    beam.modes(set)
+                        .map_err(|e| ModuleError::new(format!("{}: {e}", file.display())))?
+                } else {
+                    ModalData::parse(&file, &text).map_err(cfg)?
+                };
+                let sel = data.select(&sel, &file).map_err(cfg)?;
+                let pr = Prepared::compute(&data, &sel, &file, key).map_err(cfg)?;
+                if let Some(c) = &cache_file {
+                    // The cache only saves time: failing to write it is not an error.
+                    let ok = c
+                        .parent()
+                        .map(|d| std::fs::create_dir_all(d).is_ok())
+                        .unwrap_or(true)
+                        && serde_json::to_vec(&pr)
+                            .map(|b| std::fs::write(c, b).is_ok())
+                            .unwrap_or(false);
+                    if !ok {
+                        tracing::warn!(
+                            "elastic: could not write the preprocessing cache {}",
+                            c.display()
+                        );
+                    }
+                }
+                pr
+            }
+        };
+        if let Some(z) = p.damping_ratio {
+            prep.zeta.iter_mut().for_each(|v| *v = z);
+        }
+        let n = prep.omega_rad_s.len();
+        for (name, v) in [("q0", &p.q0), ("q_rate0_per_s", &p.q_rate0_per_s)] {
+            if v.len() > n {
+                return Err(ModuleError::new(format!(
+                    "params.{name} has {} entries but {n} modes are selected",
+                    v.len()
+                )));
+            }
+            if !v.iter().all(|x| x.is_finite()) {
+                return Err(ModuleError::new(format!("params.{name} must be finite")));
+            }
+        }
+        let mut q0 = p.q0.clone();
+        q0.resize(n, 0.0);
+        let mut qd0 = p.q_rate0_per_s.clone();
+        qd0.resize(n, 0.0);
+        Ok(Self {
+            n_strips: prep.strip_plunge.len(),
+            prep,
+            aerodynamics: p.aerodynamics,
+            grid_output: p.grid_output,
+            q0,
+            qd0,
+            from_cache,
+            cache_file,
+        })
+    }
+
+    /// Builds from a `[node.params]` table.
+    pub fn from_node(node: &NodeConfig, dir: &Path) -> Result<Self, ModuleError> {
+        let p: ModalParams = params(node)?;
+        Self::from_params(&p, dir)
+    }
+
+    /// A module straight from modal data in memory (all modes; for tests and tools).
+    pub fn from_data(
+        data: &ModalData,
+        aerodynamics: bool,
+        q0: Vec<f64>,
+    ) -> Result<Self, ModuleError> {
+        let f = Path::new("<modal data>");
+        data.validate(f).map_err(cfg)?;
+        let sel: Vec<usize> = (0..data.modes.len()).collect();
+        let prep = Prepared::compute(data, &sel, f, String::new()).map_err(cfg)?;
+        let n = sel.len();
+        let mut q0 = q0;
+        q0.resize(n, 0.0);
+        Ok(Self {
+            n_strips: prep.strip_plunge.len(),
+            prep,
+            aerodynamics,
+            grid_output: true,
+            q0,
+            qd0: vec![0.0; n],
+            from_cache: false,
+            cache_file: None,
+        })
+    }
+
+    pub fn prepared(&self) -> &Prepared {
+        &self.prep
+    }
+
+    pub fn n_modes(&self) -> usize {
+        self.prep.omega_rad_s.len()
+    }
+
+    /// Modal accelerations q'' at state (q, q') under `loads` (None: no aerodynamics).
+    pub fn accelerations(
+        &self,
+        q: &[f64],
+        qd: &[f64],
+        loads: Option<&StripLoads>,
+    ) -> Result<Vec<f64>, ModuleError> {
+        let pr = &self.prep;
+        let n = self.n_modes();
+        // Structural terms, K = M w^2 (Eq. 24) and C = 2 zeta w M.
+        let mut rhs: Vec<f64> = (0..n)
+            .map(|i| {
+                let (w, m) = (pr.omega_rad_s[i], pr.generalized_mass_kg[i]);
+                -m * (2.0 * pr.zeta[i] * w * qd[i] + w * w * q[i])
+            })
+            .collect();
+        let Some(l) = loads else {
+            return Ok((0..n).map(|i| rhs[i] / pr.generalized_mass_kg[i]).collect());
+        };
+        let ns = self.n_strips;
+        let lens = [
+            ("lift_n", l.lift_n.len()),
+            ("moment_n_m", l.moment_n_m.len()),
+            ("lift_per_plunge_accel_kg", l.lift_per_plunge_accel_kg.len()),
+            (
+                "lift_per_twist_accel_kg_m",
+                l.lift_per_twist_accel_kg_m.len(),
+            ),
+            (
+                "moment_per_plunge_accel_kg_m",
+                l.moment_per_plunge_accel_kg_m.len(),
+            ),
+            (
+                "moment_per_twist_accel_kg_m2",
+                l.moment_per_twist_accel_kg_m2.len(),
+            ),
+        ];
+        for (name, len) in lens {
+            if len != ns {
+                return Err(ModuleError::new(format!(
+                    "input loads: {name} has {len} entries, the modal file has {ns} strips"
+                )));
+            }
+        }
+        // G = Phi^T P (Eq. 26): work of lift on plunge (both up) and moment on twist
+        // (both nose up). The apparent-mass part, linear in (h'', theta'') = Phi q'',
+        // goes to the left: (M - Phi^T A Phi) q'' = G0 - C q' - K q.
+        let mut m_eff = DMatrix::<f64>::zeros(n, n);
+        for i in 0..n {
+            m_eff[(i, i)] = pr.generalized_mass_kg[i];
+        }
+        for s in 0..ns {
+            let (ph, pt) = (&pr.strip_plunge[s], &pr.strip_twist[s]);
+            for i in 0..n {
+                rhs[i] += ph[i] * l.lift_n[s] + pt[i] * l.moment_n_m[s];
+                for j in 0..n {
+                    m_eff[(i, j)] -= ph[i]
+                        * (l.lift_per_plunge_accel_kg[s] * ph[j]
+                            + l.lift_per_twist_accel_kg_m[s] * pt[j])
+                        + pt[i]
+                            * (l.moment_per_plunge_accel_kg_m[s] * ph[j]
+                                + l.moment_per_twist_accel_kg_m2[s] * pt[j]);
+                }
+            }
+        }
+        let qdd = m_eff.lu().solve(&DVector::from_vec(rhs)).ok_or_else(|| {
+            ModuleError::new("the effective mass M - Phi^T A Phi is singular (apparent-mass coefficients cancel the structure's mass)")
+        })?;
+        Ok(qdd.iter().copied().collect())
+    }
+
+    fn motion(&self, shapes: &[[Vec<f64>; 6]], q: &[f64], qd: &[f64]) -> ElasticMotion {
+        let dot = |r: &[f64], v: &[f64]| r.iter().zip(v).map(|(a, b)| a * b).sum::<f64>();
+        let pick = |s: &[Vec<f64>; 6], v: &[f64], off: usize| {
+            [dot(&s[off], v), dot(&s[off + 1], v), dot(&s[off + 2], v)]
+        };
+        ElasticMotion {
+            modal_q: q.to_vec(),
+            modal_q_rate_per_s: qd.to_vec(),
+            displacement_m: shapes.iter().map(|s| pick(s, q, 0)).collect(),
+            rotation_rad: shapes.iter().map(|s| pick(s, q, 3)).collect(),
+            velocity_m_s: shapes.iter().map(|s| pick(s, qd, 0)).collect(),
+            rotation_rate_rad_s: shapes.iter().map(|s| pick(s, qd, 3)).collect(),
+        }
+    }
+}
+
+impl Module for Elastic {
+    fn inputs(&self) -> Vec<InputSpec> {
+        if self.aerodynamics {
+            vec![InputSpec::new("loads", PayloadKind::StripLoads)]
+        } else {
+            Vec::new()
+        }
+    }
+    fn outputs(&self) -> Vec<OutputSpec> {
+        let mut o = vec![
+            OutputSpec::new("strips", PayloadKind::StripMotion, &[]),
+            OutputSpec::new("sensors", PayloadKind::ElasticMotion, &[]),
+        ];
+        if self.grid_output {
+            o.push(OutputSpec::new("grids", PayloadKind::ElasticMotion, &[]));
+        }
+        o
+    }
+    fn state_names(&self) -> Vec<String> {
+        let names = &self.prep.mode_names;
+        let label = |i: usize| {
+            if names[i].is_empty() {
+                format!("{}", i + 1)
+            } else {
+                names[i].clone()
+            }
+        };
+        (0..self.n_modes())
+            .map(|i| format!("q_{}", label(i)))
+            .chain((0..self.n_modes()).map(|i| format!("q_rate_{}_per_s", label(i))))
+            .collect()
+    }
+    fn initial_state(&self) -> Vec<f64> {
+        self.q0.iter().chain(&self.qd0).copied().collect()
+    }
+    fn output(
+        &self,
+        port: usize,
+        _: &Ctx,
+        x: &[f64],
+        _: &[f64],
+        _: &Inputs<'_>,
+    ) -> Result<Payload, ModuleError> {
+        let n = self.n_modes();
+        let (q, qd) = (&x[..n], &x[n..2 * n]);
+        let dot = |r: &[f64], v: &[f64]| r.iter().zip(v).map(|(a, b)| a * b).sum::<f64>();
+        let pr = &self.prep;
+        match port {
+            0 => Ok(StripMotion {
+                plunge_m: pr.strip_plunge.iter().map(|r| dot(r, q)).collect(),
+                plunge_rate_m_s: pr.strip_plunge.iter().map(|r| dot(r, qd)).collect(),
+                twist_rad: pr.strip_twist.iter().map(|r| dot(r, q)).collect(),
+                twist_rate_rad_s: pr.strip_twist.iter().map(|r| dot(r, qd)).collect(),
+            }
+            .into()),
+            1 => Ok(self.motion(&pr.sensor_shapes, q, qd).into()),
+            2 => Ok(self.motion(&pr.grid_shapes, q, qd).into()),
+            _ => Err(ModuleError::new(format!("no output port {port}"))),
+        }
+    }
+    fn derivatives(
+        &self,
+        _: &Ctx,
+        x: &[f64],
+        _: &[f64],
+        u: &Inputs<'_>,
+        dx: &mut [f64],
+    ) -> Result<(), ModuleError> {
+        let n = self.n_modes();
+        let loads = if self.aerodynamics {
+            Some(u.get_as::<StripLoads>(0)?)
+        } else {
+            None
+        };
+        let qdd = self.accelerations(&x[..n], &x[n..2 * n], loads)?;
+        dx[..n].copy_from_slice(&x[n..2 * n]);
+        dx[n..2 * n].copy_from_slice(&qdd);
+        Ok(())
+    }
+}
