@@ -1,0 +1,1037 @@
+//! The checked, flattened diagram and the module that runs it under the lockstep.
+
+use crate::blocks::{Kind, Linear};
+use crate::config::{self, Def, Flat, RawInput, RawOutput};
+use crate::error::FcsError;
+use crate::expr::Scope;
+use crate::linear::StateSpace;
+use lockstep::{Ctx, InputSpec, Inputs, Module, ModuleError, OutputSpec};
+use msgs::{ControlInputs, FcsSignals, Payload, PayloadKind, PilotCommands};
+use nalgebra::{Complex, DMatrix};
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+/// One primitive block of the flattened diagram.
+#[derive(Debug, Clone)]
+pub struct Block {
+    /// Its path through the subsystem instances, e.g. `roll/act_left/rate`.
+    pub name: String,
+    pub type_name: String,
+    pub kind: Kind,
+    /// Slots of its inputs.
+    pub inputs: Vec<usize>,
+    /// Offset of its continuous states in `x`, and of its discrete states in `z`.
+    pub x_off: usize,
+    pub z_off: usize,
+    file: PathBuf,
+}
+
+/// Where a module input's fields go.
+#[derive(Debug, Clone)]
+struct InPort {
+    name: String,
+    kind: PayloadKind,
+    /// (field path, slot).
+    fields: Vec<(String, usize)>,
+}
+
+#[derive(Debug, Clone)]
+enum OutFields {
+    Control([usize; 4]),
+    Pilot([usize; 4]),
+    Signals {
+        names: Vec<String>,
+        slots: Vec<usize>,
+    },
+    /// Any other kind, built through its JSON form.
+    Generic(Vec<(String, usize)>),
+}
+
+#[derive(Debug, Clone)]
+struct OutPort {
+    name: String,
+    kind: PayloadKind,
+    fields: OutFields,
+    /// Blocks to evaluate for this port (in evaluation order) and input ports read.
+    blocks: Vec<usize>,
+    reads: Vec<usize>,
+}
+
+/// A flight-control diagram as a lockstep module.
+///
+/// Signals live in slots: slot `b` is the output of block `b`, slot
+/// `blocks.len() + j` the module-input signal `j`.
+#[derive(Debug, Clone)]
+pub struct FcsModule {
+    file: PathBuf,
+    blocks: Vec<Block>,
+    order: Vec<usize>,
+    n_in: usize,
+    in_ports: Vec<InPort>,
+    out_ports: Vec<OutPort>,
+    names: BTreeMap<String, usize>,
+    units: Vec<Option<String>>,
+    n_x: usize,
+    n_zb: usize,
+    /// Whether `z` ends with a copy of `x` at the start of the step (needed when
+    /// discrete blocks sample signals that depend on continuous states).
+    copy_x: bool,
+    max_inputs: usize,
+}
+
+fn resolve(flat: &Flat, mut id: usize, nb: usize) -> Result<usize, FcsError> {
+    for _ in 0..=flat.signals.len() {
+        match flat.signals[id].def {
+            Def::Block(b) => return Ok(b),
+            Def::Input(j) => return Ok(nb + j),
+            Def::Alias(a) => id = a,
+            Def::Pending => break,
+        }
+    }
+    Err(FcsError::new(
+        &flat.file,
+        "",
+        "",
+        format!("signal '{}' has no source", flat.signals[id].name),
+    ))
+}
+
+/// Top-level property names of a message kind, from its JSON schema.
+fn kind_fields(kind: PayloadKind) -> Vec<String> {
+    serde_json::from_str::<serde_json::Value>(&kind.json_schema())
+        .ok()
+        .and_then(|v| {
+            v.get("properties")
+                .and_then(|p| p.as_object())
+                .map(|o| o.keys().cloned().collect())
+        })
+        .unwrap_or_default()
+}
+
+fn parse_kind(file: &Path, field: &str, name: &str) -> Result<PayloadKind, FcsError> {
+    PayloadKind::from_name(name).ok_or_else(|| {
+        let all: Vec<_> = PayloadKind::ALL.iter().map(|k| k.name()).collect();
+        FcsError::new(
+            file,
+            "",
+            field,
+            format!("unknown message kind '{name}' (kinds: {})", all.join(", ")),
+        )
+    })
+}
+
+impl FcsModule {
+    /// Loads, flattens and checks the diagram in `path`; `set` overrides parameters of
+    /// its `[params]` table.
+    pub fn load(path: &Path, set: &Scope) -> Result<Self, FcsError> {
+        let flat = config::load(path, set)?;
+        Self::from_flat(flat)
+    }
+
+    fn from_flat(flat: Flat) -> Result<Self, FcsError> {
+        let file = flat.file.clone();
+        let nb = flat.blocks.len();
+        let n_in = flat.input_signals.len();
+        let mut blocks = Vec::with_capacity(nb);
+        let (mut x_off, mut z_off) = (0, 0);
+        for fb in &flat.blocks {
+            let inputs = fb
+                .inputs
+                .iter()
+                .map(|&id| resolve(&flat, id, nb))
+                .collect::<Result<Vec<_>, _>>()?;
+            blocks.push(Block {
+                name: fb.path.clone(),
+                type_name: fb.type_name.clone(),
+                kind: fb.kind.clone(),
+                inputs,
+                x_off,
+                z_off,
+                file: fb.file.clone(),
+            });
+            x_off += fb.kind.n_states();
+            z_off += fb.kind.n_discrete();
+        }
+        let mut names = BTreeMap::new();
+        for (name, &id) in &flat.top {
+            names.insert(name.clone(), resolve(&flat, id, nb)?);
+        }
+        for (id, s) in flat.signals.iter().enumerate() {
+            if s.def != Def::Pending {
+                names
+                    .entry(s.name.clone())
+                    .or_insert(resolve(&flat, id, nb)?);
+            }
+        }
+        let order = topo_order(&blocks, nb)?;
+
+        // Units: stated ones, then carried through unit-preserving blocks.
+        let mut units: Vec<Option<String>> = flat.blocks.iter().map(|b| b.unit.clone()).collect();
+        units.extend(flat.input_signals.iter().map(|(_, u)| u.clone()));
+        for _ in 0..=nb {
+            let mut changed = false;
+            for (b, fb) in flat.blocks.iter().enumerate() {
+                if units[b].is_none() && fb.kind.preserves_unit() {
+                    if let Some(&s) = blocks[b].inputs.first() {
+                        if let Some(u) = units[s].clone() {
+                            units[b] = Some(u);
+                            changed = true;
+                        }
+                    }
+                }
+            }
+            if !changed {
+                break;
+            }
+        }
+        let slot_name = |s: usize| -> String {
+            if s < nb {
+                blocks[s].name.clone()
+            } else {
+                flat.input_signals[s - nb].0.clone()
+            }
+        };
+        for (b, fb) in flat.blocks.iter().enumerate() {
+            let err = |field: String, msg: String| FcsError::new(&fb.file, &fb.path, field, msg);
+            if fb.kind.preserves_unit() {
+                if let (Some(stated), Some(&s)) = (&fb.unit, blocks[b].inputs.first()) {
+                    if let Some(got) = &units[s] {
+                        if got != stated {
+                            return Err(err("unit".into(), format!("the block states unit '{stated}' but its input '{}' is in '{got}'", slot_name(s))));
+                        }
+                    }
+                }
+            }
+            let same = fb.kind.same_unit_inputs();
+            let mut first: Option<(usize, &String)> = None;
+            for (i, &s) in blocks[b].inputs.iter().enumerate() {
+                if !same.contains(&i) {
+                    continue;
+                }
+                if let Some(u) = &units[s] {
+                    match first {
+                        None => first = Some((i, u)),
+                        Some((j, v)) if v != u => {
+                            return Err(err(
+                                format!("inputs[{i}]"),
+                                format!(
+                                    "input '{}' is in '{u}' but input {j} ('{}') is in '{v}'",
+                                    slot_name(s),
+                                    slot_name(blocks[b].inputs[j])
+                                ),
+                            ));
+                        }
+                        _ => {}
+                    }
+                }
+            }
+            if let Some(want) = &fb.by_unit {
+                for &s in &blocks[b].inputs[1..] {
+                    if let Some(got) = &units[s] {
+                        if got != want {
+                            return Err(err("by".into(), format!("scheduling signal '{}' is in '{got}', the variable needs '{want}'", slot_name(s))));
+                        }
+                    }
+                }
+            }
+        }
+        for c in &flat.unit_checks {
+            let s = resolve(&flat, c.signal, nb)?;
+            if let Some(got) = &units[s] {
+                if got != &c.unit {
+                    return Err(FcsError::new(
+                        &c.file,
+                        &c.block,
+                        &c.field,
+                        format!(
+                            "the subsystem input is in '{}' but '{}' wired to it is in '{got}'",
+                            c.unit,
+                            slot_name(s)
+                        ),
+                    ));
+                }
+            }
+        }
+
+        let mut in_ports = Vec::new();
+        let mut slot_of_input = 0;
+        for (i, inp) in flat.inputs.iter().enumerate() {
+            in_ports.push(in_port(&file, i, inp, nb, &mut slot_of_input)?);
+        }
+        let n_x = x_off;
+        let n_zb = z_off;
+        let has_discrete = blocks.iter().any(|b| b.kind.n_discrete() > 0);
+        let max_inputs = blocks.iter().map(|b| b.inputs.len()).max().unwrap_or(0);
+        let mut m = Self {
+            file: file.clone(),
+            blocks,
+            order,
+            n_in,
+            in_ports,
+            out_ports: Vec::new(),
+            names,
+            units,
+            n_x,
+            n_zb,
+            copy_x: has_discrete && n_x > 0,
+            max_inputs,
+        };
+        let mut seen = BTreeSet::new();
+        for (i, o) in flat.outputs.iter().enumerate() {
+            if !seen.insert(o.port.clone()) {
+                return Err(FcsError::new(
+                    &file,
+                    "",
+                    format!("output[{i}].port"),
+                    format!("output port '{}' is declared twice", o.port),
+                ));
+            }
+            let p = m.out_port(i, o)?;
+            m.out_ports.push(p);
+        }
+        Ok(m)
+    }
+
+    fn signal_slot(&self, field: &str, name: &str) -> Result<usize, FcsError> {
+        self.names.get(name).copied().ok_or_else(|| {
+            FcsError::new(
+                &self.file,
+                "",
+                field,
+                format!("no signal '{name}' in the diagram"),
+            )
+        })
+    }
+
+    fn out_port(&self, i: usize, o: &RawOutput) -> Result<OutPort, FcsError> {
+        let kind = parse_kind(&self.file, &format!("output[{i}].kind"), &o.kind)?;
+        let f = |k: &str| format!("output[{i}].fields.{k}");
+        let fixed = |want: &[&str]| -> Result<Vec<usize>, FcsError> {
+            for k in o.fields.keys() {
+                if !want.contains(&k.as_str()) {
+                    return Err(FcsError::new(
+                        &self.file,
+                        "",
+                        f(k),
+                        format!(
+                            "{} has no field '{k}' (its fields: {})",
+                            o.kind,
+                            want.join(", ")
+                        ),
+                    ));
+                }
+            }
+            want.iter()
+                .map(|k| {
+                    let s = o.fields.get(*k).ok_or_else(|| {
+                        FcsError::new(
+                            &self.file,
+                            "",
+                            f(k),
+                            format!("field '{k}' of {} is not fed by any signal", o.kind),
+                        )
+                    })?;
+                    let slot = self.signal_slot(&f(k), s)?;
+                    if let (Some(want), Some(got)) = (config::unit_from_field(k), &self.units[slot])
+                    {
+                        if &want != got {
+                            return Err(FcsError::new(
+                                &self.file,
+                                "",
+                                f(k),
+                                format!("signal '{s}' is in '{got}', the field needs '{want}'"),
+                            ));
+                        }
+                    }
+                    Ok(slot)
+                })
+                .collect()
+        };
+        if kind != PayloadKind::FcsSignals && !o.signals.is_empty() {
+            return Err(FcsError::new(
+                &self.file,
+                "",
+                format!("output[{i}].signals"),
+                "only an FcsSignals output takes a signal list",
+            ));
+        }
+        let (fields, slots): (OutFields, Vec<usize>) = match kind {
+            PayloadKind::ControlInputs => {
+                let s = fixed(&["elevator_rad", "aileron_rad", "rudder_rad", "throttle"])?;
+                (OutFields::Control([s[0], s[1], s[2], s[3]]), s)
+            }
+            PayloadKind::PilotCommands => {
+                let s = fixed(&["nz_cmd_g", "roll_rate_cmd_rad_s", "pedal_rad", "throttle"])?;
+                (OutFields::Pilot([s[0], s[1], s[2], s[3]]), s)
+            }
+            PayloadKind::FcsSignals => {
+                if !o.fields.is_empty() {
+                    return Err(FcsError::new(
+                        &self.file,
+                        "",
+                        format!("output[{i}].fields"),
+                        "an FcsSignals output takes `signals = [...]`, not fields",
+                    ));
+                }
+                let slots = o
+                    .signals
+                    .iter()
+                    .enumerate()
+                    .map(|(j, s)| self.signal_slot(&format!("output[{i}].signals[{j}]"), s))
+                    .collect::<Result<Vec<_>, _>>()?;
+                let names = o
+                    .signals
+                    .iter()
+                    .zip(&slots)
+                    .map(|(s, &sl)| match &self.units[sl] {
+                        Some(u) => format!("{s} [{u}]"),
+                        None => s.clone(),
+                    })
+                    .collect();
+                (
+                    OutFields::Signals {
+                        names,
+                        slots: slots.clone(),
+                    },
+                    slots,
+                )
+            }
+            _ => {
+                let want = kind_fields(kind);
+                let mut v = Vec::new();
+                for (k, s) in &o.fields {
+                    let top = k.split(['[', '.']).next().unwrap_or(k);
+                    if !want.iter().any(|w| w == top) {
+                        return Err(FcsError::new(
+                            &self.file,
+                            "",
+                            f(k),
+                            format!(
+                                "{} has no field '{top}' (its fields: {})",
+                                o.kind,
+                                want.join(", ")
+                            ),
+                        ));
+                    }
+                    v.push((k.clone(), self.signal_slot(&f(k), s)?));
+                }
+                let zero = vec![0.0; self.blocks.len() + self.n_in];
+                generic_payload(kind, &v, &zero)
+                    .map_err(|m| FcsError::new(&self.file, "", format!("output[{i}].fields"), m))?;
+                let slots = v.iter().map(|(_, s)| *s).collect();
+                (OutFields::Generic(v), slots)
+            }
+        };
+        let (blocks, reads) = self.needed(&slots);
+        Ok(OutPort {
+            name: o.port.clone(),
+            kind,
+            fields,
+            blocks,
+            reads,
+        })
+    }
+
+    /// The blocks to evaluate (in order) and the input ports to read for `slots`.
+    fn needed(&self, slots: &[usize]) -> (Vec<usize>, Vec<usize>) {
+        let nb = self.blocks.len();
+        let mut need = vec![false; nb];
+        let mut in_need = vec![false; self.n_in];
+        let mut stack: Vec<usize> = slots.to_vec();
+        while let Some(s) = stack.pop() {
+            if s >= nb {
+                in_need[s - nb] = true;
+                continue;
+            }
+            if need[s] {
+                continue;
+            }
+            need[s] = true;
+            if self.blocks[s].kind.feedthrough() {
+                stack.extend(self.blocks[s].inputs.iter().copied());
+            }
+        }
+        let blocks = self.order.iter().copied().filter(|&b| need[b]).collect();
+        let reads = self
+            .in_ports
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| p.fields.iter().any(|&(_, s)| in_need[s - nb]))
+            .map(|(i, _)| i)
+            .collect();
+        (blocks, reads)
+    }
+
+    /// The flattened blocks, in definition order.
+    pub fn blocks(&self) -> &[Block] {
+        &self.blocks
+    }
+
+    /// The slot of a named signal (`block`, `instance.output`, `path/to/block`, or a
+    /// module-input signal).
+    pub fn slot(&self, name: &str) -> Option<usize> {
+        self.names.get(name).copied()
+    }
+
+    /// Every named signal with its slot.
+    pub fn signal_names(&self) -> &BTreeMap<String, usize> {
+        &self.names
+    }
+
+    /// The unit of a slot, where stated or carried.
+    pub fn unit(&self, slot: usize) -> Option<&str> {
+        self.units.get(slot).and_then(|u| u.as_deref())
+    }
+
+    /// Reads the module inputs of ports `ports` into the signal slots.
+    fn read_inputs(
+        &self,
+        ports: &[usize],
+        u: &Inputs<'_>,
+        sig: &mut [f64],
+    ) -> Result<(), ModuleError> {
+        for &p in ports {
+            let port = &self.in_ports[p];
+            let payload = u.get(p)?;
+            read_fields(port, payload, sig)?;
+        }
+        Ok(())
+    }
+
+    fn eval(
+        &self,
+        blocks: &[usize],
+        ctx: &Ctx,
+        x: &[f64],
+        z: &[f64],
+        sig: &mut [f64],
+        scratch: &mut Vec<f64>,
+    ) {
+        for &b in blocks {
+            let bl = &self.blocks[b];
+            scratch.clear();
+            scratch.extend(bl.inputs.iter().map(|&s| sig[s]));
+            let nx = bl.kind.n_states();
+            let nz = bl.kind.n_discrete();
+            sig[b] = bl.kind.output(
+                ctx,
+                &x[bl.x_off..bl.x_off + nx],
+                &z[bl.z_off..bl.z_off + nz],
+                scratch,
+            );
+        }
+    }
+
+    /// Every signal of the diagram at `ctx` (slots as in [`FcsModule::slot`]), with
+    /// every input port read.
+    pub fn evaluate(
+        &self,
+        ctx: &Ctx,
+        x: &[f64],
+        z: &[f64],
+        u: &Inputs<'_>,
+    ) -> Result<Vec<f64>, ModuleError> {
+        let mut sig = vec![0.0; self.blocks.len() + self.n_in];
+        let all: Vec<usize> = (0..self.in_ports.len()).collect();
+        self.read_inputs(&all, u, &mut sig)?;
+        let mut scratch = Vec::with_capacity(self.max_inputs);
+        self.eval(&self.order, ctx, x, z, &mut sig, &mut scratch);
+        Ok(sig)
+    }
+
+    /// The linear state-space from signal `from` to signal `to`, with every block on
+    /// the way in its linear form (limiters in their linear region, see
+    /// [`Kind::small_signal`]). The signal `from` is replaced by the input, so a loop
+    /// through it is opened there; blocks that do not lie between the two contribute
+    /// constants and drop out.
+    pub fn path_state_space(&self, from: &str, to: &str) -> Result<StateSpace, FcsError> {
+        let e = |m: String| FcsError::new(&self.file, "", "", m);
+        let fs = self
+            .slot(from)
+            .ok_or_else(|| e(format!("no signal '{from}' in the diagram")))?;
+        let ts = self
+            .slot(to)
+            .ok_or_else(|| e(format!("no signal '{to}' in the diagram")))?;
+        let nb = self.blocks.len();
+        // Forward closure from `from` and backward closure from `to`, over every wire.
+        let mut fwd = vec![false; nb];
+        let mut changed = true;
+        while changed {
+            changed = false;
+            for (b, bl) in self.blocks.iter().enumerate() {
+                if !fwd[b] && b != fs && bl.inputs.iter().any(|&s| s == fs || (s < nb && fwd[s])) {
+                    fwd[b] = true;
+                    changed = true;
+                }
+            }
+        }
+        let mut bwd = vec![false; nb];
+        let mut stack = vec![ts];
+        while let Some(s) = stack.pop() {
+            if s >= nb || bwd[s] || s == fs {
+                continue;
+            }
+            bwd[s] = true;
+            stack.extend(self.blocks[s].inputs.iter().copied());
+        }
+        let set: Vec<usize> = (0..nb).filter(|&b| fwd[b] && bwd[b]).collect();
+        let mut forms = Vec::with_capacity(set.len());
+        for &b in &set {
+            let bl = &self.blocks[b];
+            let ss = match bl.kind.linear() {
+                Some(Linear::Continuous(ss)) => ss,
+                Some(Linear::Discrete { .. }) => {
+                    return Err(FcsError::new(&bl.file, &bl.name, "", "the path contains a sampled (discrete) block; the frequency response covers continuous paths only"))
+                }
+                None => bl.kind.small_signal().ok_or_else(|| {
+                    FcsError::new(&bl.file, &bl.name, "", format!("block type '{}' has no linear form, and the path runs through it", bl.type_name))
+                })?,
+            };
+            forms.push(ss);
+        }
+        let pos: BTreeMap<usize, usize> = set.iter().enumerate().map(|(i, &b)| (b, i)).collect();
+        let n: usize = forms.iter().map(|f| f.states()).sum();
+        let m = set.len();
+        let mut a = DMatrix::zeros(n, n);
+        let mut by = DMatrix::zeros(n, m);
+        let mut br = DMatrix::zeros(n, 1);
+        let mut c = DMatrix::zeros(m, n);
+        let mut dy = DMatrix::zeros(m, m);
+        let mut dr = DMatrix::zeros(m, 1);
+        let mut off = 0;
+        for (i, (&b, f)) in set.iter().zip(&forms).enumerate() {
+            let k = f.states();
+            a.view_mut((off, off), (k, k)).copy_from(&f.a);
+            c.view_mut((i, off), (1, k)).copy_from(&f.c);
+            for (j, &s) in self.blocks[b].inputs.iter().enumerate() {
+                if s == fs {
+                    for r in 0..k {
+                        br[(off + r, 0)] += f.b[(r, j)];
+                    }
+                    dr[(i, 0)] += f.d[(0, j)];
+                } else if let Some(&q) = pos.get(&s) {
+                    for r in 0..k {
+                        by[(off + r, q)] += f.b[(r, j)];
+                    }
+                    dy[(i, q)] += f.d[(0, j)];
+                }
+            }
+            off += k;
+        }
+        let im = DMatrix::<f64>::identity(m, m) - &dy;
+        let mi = im
+            .try_inverse()
+            .ok_or_else(|| e("the path's algebraic equations are singular".into()))?;
+        let mc = &mi * &c;
+        let md = &mi * &dr;
+        let (crow, drow) = if ts == fs {
+            (DMatrix::zeros(1, n), DMatrix::from_element(1, 1, 1.0))
+        } else if let Some(&q) = pos.get(&ts) {
+            (mc.rows(q, 1).into_owned(), md.rows(q, 1).into_owned())
+        } else {
+            (DMatrix::zeros(1, n), DMatrix::zeros(1, 1))
+        };
+        Ok(StateSpace {
+            a: &a + &by * &mc,
+            b: &br + &by * &md,
+            c: crow,
+            d: drow,
+        })
+    }
+
+    /// The frequency response (complex gains) from signal `from` to signal `to` at each
+    /// frequency in Hz; see [`FcsModule::path_state_space`].
+    pub fn frequency_response(
+        &self,
+        from: &str,
+        to: &str,
+        freqs_hz: &[f64],
+    ) -> Result<Vec<Complex<f64>>, FcsError> {
+        let ss = self.path_state_space(from, to)?;
+        crate::linear::siso_response(&ss, freqs_hz)
+            .into_iter()
+            .zip(freqs_hz)
+            .map(|(g, f)| {
+                g.ok_or_else(|| {
+                    FcsError::new(&self.file, "", "", format!("{f} Hz is a pole of the path"))
+                })
+            })
+            .collect()
+    }
+
+    fn sample_hit(&self, b: &Block, ctx: &Ctx) -> Result<bool, ModuleError> {
+        let Some(t) = b.kind.sample_period() else {
+            return Ok(true);
+        };
+        let n = (t / ctx.dt_s).round();
+        if n < 1.0 || (n * ctx.dt_s - t).abs() > 1e-9 * t {
+            return Err(ModuleError::new(format!(
+                "{}: block '{}': sample_period_s = {t} s is not a whole multiple of the step dt = {} s",
+                b.file.display(),
+                b.name,
+                ctx.dt_s
+            )));
+        }
+        Ok(ctx.step % (n as u64) == 0)
+    }
+}
+
+fn in_port(
+    file: &Path,
+    i: usize,
+    inp: &RawInput,
+    nb: usize,
+    next: &mut usize,
+) -> Result<InPort, FcsError> {
+    let kind = parse_kind(file, &format!("input[{i}].kind"), &inp.kind)?;
+    if !msgs::valid_name(&inp.port) {
+        return Err(FcsError::new(
+            file,
+            "",
+            format!("input[{i}].port"),
+            format!("'{}' is not a valid port name", inp.port),
+        ));
+    }
+    let have = kind_fields(kind);
+    let mut fields = Vec::new();
+    for field in inp.fields.keys() {
+        let top = field.split(['[', '.']).next().unwrap_or(field);
+        if !have.iter().any(|h| h == top) {
+            return Err(FcsError::new(
+                file,
+                "",
+                format!("input[{i}].fields.{field}"),
+                format!(
+                    "{} has no field '{top}' (its fields: {})",
+                    inp.kind,
+                    have.join(", ")
+                ),
+            ));
+        }
+        fields.push((field.clone(), nb + *next));
+        *next += 1;
+    }
+    Ok(InPort {
+        name: inp.port.clone(),
+        kind,
+        fields,
+    })
+}
+
+fn index_of(path: &str, name: &str) -> Option<usize> {
+    path.strip_prefix(name)?
+        .strip_prefix('[')?
+        .strip_suffix(']')?
+        .parse()
+        .ok()
+}
+
+fn read_fields(port: &InPort, p: &Payload, sig: &mut [f64]) -> Result<(), ModuleError> {
+    let missing = |f: &str| {
+        ModuleError::new(format!(
+            "input '{}': the {} message has no field '{f}'",
+            port.name,
+            p.kind().name()
+        ))
+    };
+    match p {
+        Payload::PilotCommands(c) => {
+            for (f, s) in &port.fields {
+                sig[*s] = match f.as_str() {
+                    "nz_cmd_g" => c.nz_cmd_g,
+                    "roll_rate_cmd_rad_s" => c.roll_rate_cmd_rad_s,
+                    "pedal_rad" => c.pedal_rad,
+                    "throttle" => c.throttle,
+                    _ => return Err(missing(f)),
+                };
+            }
+        }
+        Payload::ControlInputs(c) => {
+            for (f, s) in &port.fields {
+                sig[*s] = match f.as_str() {
+                    "elevator_rad" => c.elevator_rad,
+                    "aileron_rad" => c.aileron_rad,
+                    "rudder_rad" => c.rudder_rad,
+                    "throttle" => c.throttle,
+                    _ => return Err(missing(f)),
+                };
+            }
+        }
+        Payload::FcsSignals(v) => {
+            for (f, s) in &port.fields {
+                let i = index_of(f, "values").ok_or_else(|| missing(f))?;
+                sig[*s] = *v.values.get(i).ok_or_else(|| missing(f))?;
+            }
+        }
+        _ => {
+            // Generic and slow (through the JSON form); fine for a few messages a stage.
+            let all = p.numeric_fields();
+            for (f, s) in &port.fields {
+                sig[*s] = all
+                    .iter()
+                    .find(|(n, _)| n == f)
+                    .map(|(_, v)| *v)
+                    .ok_or_else(|| missing(f))?;
+            }
+        }
+    }
+    Ok(())
+}
+
+fn generic_payload(
+    kind: PayloadKind,
+    fields: &[(String, usize)],
+    sig: &[f64],
+) -> Result<Payload, String> {
+    let mut obj = serde_json::Map::new();
+    for (f, s) in fields {
+        let v = serde_json::Value::from(sig[*s]);
+        if let Some((name, rest)) = f.split_once('[') {
+            let i: usize = rest
+                .trim_end_matches(']')
+                .parse()
+                .map_err(|_| format!("bad field index in '{f}'"))?;
+            let arr = obj
+                .entry(name.to_owned())
+                .or_insert_with(|| serde_json::Value::Array(Vec::new()));
+            if let serde_json::Value::Array(a) = arr {
+                if a.len() <= i {
+                    a.resize(i + 1, serde_json::Value::from(0.0));
+                }
+                a[i] = v;
+            }
+        } else {
+            obj.insert(f.clone(), v);
+        }
+    }
+    let bytes = serde_json::to_vec(&serde_json::Value::Object(obj)).map_err(|e| e.to_string())?;
+    Payload::from_json(kind, &bytes)
+        .map_err(|e| format!("these fields do not make a {}: {e}", kind.name()))
+}
+
+/// Evaluation order: every block after the blocks it reads directly; a cycle of
+/// direct-feedthrough blocks is an algebraic loop.
+fn topo_order(blocks: &[Block], nb: usize) -> Result<Vec<usize>, FcsError> {
+    let mut colour = vec![0u8; nb];
+    let mut order = Vec::with_capacity(nb);
+    fn visit(
+        b: usize,
+        blocks: &[Block],
+        nb: usize,
+        colour: &mut [u8],
+        order: &mut Vec<usize>,
+        path: &mut Vec<usize>,
+    ) -> Result<(), FcsError> {
+        if colour[b] == 2 {
+            return Ok(());
+        }
+        if colour[b] == 1 {
+            let start = path.iter().position(|&p| p == b).unwrap_or(0);
+            let mut names: Vec<_> = path[start..]
+                .iter()
+                .map(|&p| blocks[p].name.clone())
+                .collect();
+            names.reverse();
+            names.push(blocks[b].name.clone());
+            return Err(FcsError::new(
+                &blocks[b].file,
+                &blocks[b].name,
+                "",
+                format!(
+                    "algebraic loop: {} (every block in it passes its input straight through; put a block with a state in the loop, e.g. a lag, an integrator or a delay)",
+                    names.join(" -> ")
+                ),
+            ));
+        }
+        colour[b] = 1;
+        path.push(b);
+        if blocks[b].kind.feedthrough() {
+            for &s in &blocks[b].inputs {
+                if s < nb {
+                    visit(s, blocks, nb, colour, order, path)?;
+                }
+            }
+        }
+        path.pop();
+        colour[b] = 2;
+        order.push(b);
+        Ok(())
+    }
+    for b in 0..nb {
+        let mut path = Vec::new();
+        visit(b, blocks, nb, &mut colour, &mut order, &mut path)?;
+    }
+    Ok(order)
+}
+
+impl Module for FcsModule {
+    fn inputs(&self) -> Vec<InputSpec> {
+        self.in_ports
+            .iter()
+            .map(|p| InputSpec::new(&p.name, p.kind))
+            .collect()
+    }
+
+    fn outputs(&self) -> Vec<OutputSpec> {
+        self.out_ports
+            .iter()
+            .map(|p| OutputSpec::new(&p.name, p.kind, &p.reads))
+            .collect()
+    }
+
+    fn state_names(&self) -> Vec<String> {
+        let mut v = Vec::with_capacity(self.n_x);
+        for b in &self.blocks {
+            for i in 0..b.kind.n_states() {
+                v.push(format!("{}.x{i}", b.name));
+            }
+        }
+        v
+    }
+
+    fn initial_state(&self) -> Vec<f64> {
+        self.blocks
+            .iter()
+            .flat_map(|b| b.kind.initial_state())
+            .collect()
+    }
+
+    fn discrete_names(&self) -> Vec<String> {
+        let mut v = Vec::new();
+        for b in &self.blocks {
+            for i in 0..b.kind.n_discrete() {
+                v.push(format!("{}.z{i}", b.name));
+            }
+        }
+        if self.copy_x {
+            v.extend(
+                self.state_names()
+                    .into_iter()
+                    .map(|n| format!("{n}@step_start")),
+            );
+        }
+        v
+    }
+
+    fn initial_discrete(&self) -> Vec<f64> {
+        let mut z: Vec<f64> = self
+            .blocks
+            .iter()
+            .flat_map(|b| b.kind.initial_discrete())
+            .collect();
+        if self.copy_x {
+            z.extend(self.initial_state());
+        }
+        z
+    }
+
+    fn output(
+        &self,
+        port: usize,
+        ctx: &Ctx,
+        x: &[f64],
+        z: &[f64],
+        u: &Inputs<'_>,
+    ) -> Result<Payload, ModuleError> {
+        let p = self
+            .out_ports
+            .get(port)
+            .ok_or_else(|| ModuleError::new(format!("no output port {port}")))?;
+        let mut sig = vec![0.0; self.blocks.len() + self.n_in];
+        self.read_inputs(&p.reads, u, &mut sig)?;
+        let mut scratch = Vec::with_capacity(self.max_inputs);
+        self.eval(&p.blocks, ctx, x, z, &mut sig, &mut scratch);
+        Ok(match &p.fields {
+            OutFields::Control(s) => ControlInputs {
+                elevator_rad: sig[s[0]],
+                aileron_rad: sig[s[1]],
+                rudder_rad: sig[s[2]],
+                throttle: sig[s[3]],
+            }
+            .into(),
+            OutFields::Pilot(s) => PilotCommands {
+                nz_cmd_g: sig[s[0]],
+                roll_rate_cmd_rad_s: sig[s[1]],
+                pedal_rad: sig[s[2]],
+                throttle: sig[s[3]],
+            }
+            .into(),
+            OutFields::Signals { names, slots } => FcsSignals {
+                names: names.clone(),
+                values: slots.iter().map(|&s| sig[s]).collect(),
+            }
+            .into(),
+            OutFields::Generic(f) => generic_payload(p.kind, f, &sig).map_err(ModuleError::new)?,
+        })
+    }
+
+    fn derivatives(
+        &self,
+        ctx: &Ctx,
+        x: &[f64],
+        z: &[f64],
+        u: &Inputs<'_>,
+        dx: &mut [f64],
+    ) -> Result<(), ModuleError> {
+        let sig = self.evaluate(ctx, x, z, u)?;
+        let mut scratch = Vec::with_capacity(self.max_inputs);
+        for b in &self.blocks {
+            let nx = b.kind.n_states();
+            if nx == 0 {
+                continue;
+            }
+            scratch.clear();
+            scratch.extend(b.inputs.iter().map(|&s| sig[s]));
+            b.kind.derivatives(
+                &x[b.x_off..b.x_off + nx],
+                &scratch,
+                &mut dx[b.x_off..b.x_off + nx],
+            );
+        }
+        Ok(())
+    }
+
+    /// At each step boundary, in this order: (1) the whole diagram is evaluated at
+    /// `t_k` from the states at `t_k` and the stage-1 inputs; (2) every discrete block
+    /// at a sample instant, and every memory block, updates from those values, in block
+    /// order (no update sees another's new value); (3) limited integrators are clamped
+    /// to their limits; (4) the copy of `x` kept in `z` is set to `x_{k+1}`.
+    fn end_step(
+        &self,
+        ctx: &Ctx,
+        x_next: &mut [f64],
+        z: &mut [f64],
+        u: &Inputs<'_>,
+    ) -> Result<(), ModuleError> {
+        if self.n_zb > 0 {
+            let xk: Vec<f64> = if self.copy_x {
+                z[self.n_zb..self.n_zb + self.n_x].to_vec()
+            } else {
+                Vec::new()
+            };
+            let sig = self.evaluate(ctx, &xk, z, u)?;
+            let mut scratch = Vec::with_capacity(self.max_inputs);
+            for (bi, b) in self.blocks.iter().enumerate() {
+                let nz = b.kind.n_discrete();
+                if nz == 0 {
+                    continue;
+                }
+                let hit = self.sample_hit(b, ctx)?;
+                scratch.clear();
+                scratch.extend(b.inputs.iter().map(|&s| sig[s]));
+                b.kind
+                    .update(&mut z[b.z_off..b.z_off + nz], &scratch, sig[bi], hit);
+            }
+        }
+        for b in &self.blocks {
+            let nx = b.kind.n_states();
+            if nx > 0 {
+                b.kind.project(&mut x_next[b.x_off..b.x_off + nx]);
+            }
+        }
+        if self.copy_x {
+            z[self.n_zb..self.n_zb + self.n_x].copy_from_slice(x_next);
+        }
+        Ok(())
+    }
+}
