@@ -1,1 +1,272 @@
-//! placeholder
+//! Table-driven aerodynamics, propulsion, the whole-aircraft model and trim
+//! (discipline `aero`, node binary `asesim-aero`).
+//!
+//! Modules:
+//! - `aero`: the feedthrough module. Inputs `state` (RigidBodyState), `controls`
+//!   (ControlInputs) and, with `gust = true`, `gust` (Gust); output `loads` (AeroLoads)
+//!   from the coefficient build-up of the aero file ([`model`]), with the alpha-dot part
+//!   published separately so that the rigid body solves the alpha-dot loop exactly.
+//! - `engine`: state owner (power, percent, first-order lag). Inputs `state`, `controls`;
+//!   output `thrust` (EngineOutput), which depends on the state input only.
+//! - `trim_controls`: constant ControlInputs from its parameters (output `controls`).
+//!
+//! Data files: mass properties (the `rigid` crate's format), `aero.toml` (reference
+//! geometry, tables, coefficient terms) and `engine.toml`; see `configs/aircraft/f16/`.
+//! Tables ([`table`]) are 1-D to 4-D, equally spaced breakpoints use the paper's
+//! Eq. 23 direct index, others a binary search; each table states its extrapolation.
+//!
+//! The whole model as one function is [`Aircraft`]; trim is [`trim::trim`]:
+//!
+//! ```no_run
+//! use aero::{Aircraft, ModelOptions, trim::{trim, TrimSpec, TrimKind}};
+//! use std::path::Path;
+//! let opts = ModelOptions { atmosphere: atmos::Atmosphere::StevensAdc,
+//!     gravity: rigid::Gravity::Constant { g_m_s2: 32.17 * 0.3048 } };
+//! let ac = Aircraft::load_dir(Path::new("configs/aircraft/f16"), opts).unwrap();
+//! let t = trim(&ac, &TrimSpec::new(TrimKind::Level, 502.0 * 0.3048, 0.0)).unwrap();
+//! println!("alpha {} rad, throttle {}", t.state.alpha_rad, t.controls.throttle);
+//! ```
+
+pub mod aircraft;
+pub mod engine;
+pub mod model;
+pub mod table;
+pub mod trim;
+pub mod vars;
+
+pub use aircraft::{Aircraft, Evaluation, ModelOptions};
+pub use engine::Engine;
+pub use model::AeroModel;
+
+use atmos::Atmosphere;
+use lockstep::scenario::params;
+use lockstep::{Ctx, Discipline, InputSpec, Inputs, Module, ModuleError, NodeConfig, OutputSpec};
+use msgs::{ControlInputs, Gust, Payload, PayloadKind, RigidBodyState};
+use rigid::MassProperties;
+use serde::Deserialize;
+use std::path::Path;
+
+/// The discipline entry for the scenario loader and the node binary.
+pub const DISCIPLINE: Discipline = Discipline {
+    name: "aero",
+    binary: "asesim-aero",
+    modules: &["aero", "engine", "trim_controls"],
+    build,
+};
+
+fn build(node: &NodeConfig, dir: &Path) -> Result<Box<dyn Module>, ModuleError> {
+    match node.module.as_str() {
+        "aero" => Ok(Box::new(AeroModule::from_params(params(node)?, dir)?)),
+        "engine" => Ok(Box::new(EngineModule::from_params(params(node)?, dir)?)),
+        "trim_controls" => Ok(Box::new(TrimControls::new(params(node)?)?)),
+        other => Err(ModuleError::new(format!("unknown module '{other}'"))),
+    }
+}
+
+fn cfg(e: lockstep::ConfigError) -> ModuleError {
+    ModuleError::new(e.to_string())
+}
+
+/// `[node.params]` of an `aero` node.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AeroParams {
+    /// The aero file, relative to the scenario file.
+    pub aero_file: String,
+    /// The mass file (for the c.g. the moments are transferred to).
+    pub mass_file: String,
+    /// Overrides the mass file's c.g. (datum, body axes, m).
+    pub cg_m: Option<[f64; 3]>,
+    #[serde(default)]
+    pub atmosphere: Atmosphere,
+    /// Take a `gust` input (Gust).
+    #[serde(default)]
+    pub gust: bool,
+}
+
+/// The aerodynamics module.
+#[derive(Debug, Clone)]
+pub struct AeroModule {
+    model: AeroModel,
+    atmosphere: Atmosphere,
+    gust: bool,
+}
+
+impl AeroModule {
+    pub fn from_params(p: AeroParams, dir: &Path) -> Result<Self, ModuleError> {
+        let mp = MassProperties::load(&dir.join(&p.mass_file)).map_err(cfg)?;
+        let cg = p.cg_m.unwrap_or(mp.cg_m);
+        let model = AeroModel::load(&dir.join(&p.aero_file), cg).map_err(cfg)?;
+        Ok(Self {
+            model,
+            atmosphere: p.atmosphere,
+            gust: p.gust,
+        })
+    }
+}
+
+impl Module for AeroModule {
+    fn inputs(&self) -> Vec<InputSpec> {
+        let mut v = vec![
+            InputSpec::new("state", PayloadKind::RigidBodyState),
+            InputSpec::new("controls", PayloadKind::ControlInputs),
+        ];
+        if self.gust {
+            v.push(InputSpec::new("gust", PayloadKind::Gust));
+        }
+        v
+    }
+    fn outputs(&self) -> Vec<OutputSpec> {
+        let ft: &[usize] = if self.gust { &[0, 1, 2] } else { &[0, 1] };
+        vec![OutputSpec::new("loads", PayloadKind::AeroLoads, ft)]
+    }
+    fn output(
+        &self,
+        _: usize,
+        _: &Ctx,
+        _: &[f64],
+        _: &[f64],
+        u: &Inputs<'_>,
+    ) -> Result<Payload, ModuleError> {
+        let s = u.get_as::<RigidBodyState>(0)?;
+        let c = u.get_as::<ControlInputs>(1)?;
+        let wind = if self.gust {
+            u.get_as::<Gust>(2)?.wind_ned_m_s
+        } else {
+            [0.0; 3]
+        };
+        let air = self.atmosphere.at(s.h_m);
+        Ok(self.model.loads(s, c, wind, &air).into())
+    }
+}
+
+/// `[node.params]` of an `engine` node.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EngineParams {
+    pub engine_file: String,
+    #[serde(default)]
+    pub atmosphere: Atmosphere,
+    /// Initial power, percent (e.g. the trim's tgear(throttle)).
+    pub initial_power_pct: f64,
+}
+
+/// The engine module (state: power, percent).
+#[derive(Debug, Clone)]
+pub struct EngineModule {
+    engine: Engine,
+    atmosphere: Atmosphere,
+    p0: f64,
+}
+
+impl EngineModule {
+    pub fn from_params(p: EngineParams, dir: &Path) -> Result<Self, ModuleError> {
+        if !(p.initial_power_pct.is_finite() && (0.0..=110.0).contains(&p.initial_power_pct)) {
+            return Err(ModuleError::new(format!(
+                "params.initial_power_pct must be in 0..110, got {}",
+                p.initial_power_pct
+            )));
+        }
+        Ok(Self {
+            engine: Engine::load(&dir.join(&p.engine_file)).map_err(cfg)?,
+            atmosphere: p.atmosphere,
+            p0: p.initial_power_pct,
+        })
+    }
+}
+
+impl Module for EngineModule {
+    fn inputs(&self) -> Vec<InputSpec> {
+        vec![
+            InputSpec::new("state", PayloadKind::RigidBodyState),
+            InputSpec::new("controls", PayloadKind::ControlInputs),
+        ]
+    }
+    fn outputs(&self) -> Vec<OutputSpec> {
+        vec![OutputSpec::new("thrust", PayloadKind::EngineOutput, &[0])]
+    }
+    fn state_names(&self) -> Vec<String> {
+        vec!["power_pct".into()]
+    }
+    fn initial_state(&self) -> Vec<f64> {
+        vec![self.p0]
+    }
+    fn output(
+        &self,
+        _: usize,
+        _: &Ctx,
+        x: &[f64],
+        _: &[f64],
+        u: &Inputs<'_>,
+    ) -> Result<Payload, ModuleError> {
+        let s = u.get_as::<RigidBodyState>(0)?;
+        let air = self.atmosphere.at(s.h_m);
+        Ok(self.engine.output(s, x[0], &air).into())
+    }
+    fn derivatives(
+        &self,
+        _: &Ctx,
+        x: &[f64],
+        _: &[f64],
+        u: &Inputs<'_>,
+        dx: &mut [f64],
+    ) -> Result<(), ModuleError> {
+        dx[0] = Engine::power_dot(x[0], u.get_as::<ControlInputs>(1)?.throttle);
+        Ok(())
+    }
+}
+
+/// `[node.params]` of a `trim_controls` node: constant controls (SI).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrimControlsParams {
+    pub elevator_rad: f64,
+    #[serde(default)]
+    pub aileron_rad: f64,
+    #[serde(default)]
+    pub rudder_rad: f64,
+    pub throttle: f64,
+}
+
+/// Constant control inputs.
+#[derive(Debug, Clone)]
+pub struct TrimControls {
+    c: ControlInputs,
+}
+
+impl TrimControls {
+    pub fn new(p: TrimControlsParams) -> Result<Self, ModuleError> {
+        let c = ControlInputs {
+            elevator_rad: p.elevator_rad,
+            aileron_rad: p.aileron_rad,
+            rudder_rad: p.rudder_rad,
+            throttle: p.throttle,
+        };
+        if [c.elevator_rad, c.aileron_rad, c.rudder_rad, c.throttle]
+            .iter()
+            .any(|v| !v.is_finite())
+        {
+            return Err(ModuleError::new("params: every control must be finite"));
+        }
+        Ok(Self { c })
+    }
+}
+
+impl Module for TrimControls {
+    fn inputs(&self) -> Vec<InputSpec> {
+        Vec::new()
+    }
+    fn outputs(&self) -> Vec<OutputSpec> {
+        vec![OutputSpec::new("controls", PayloadKind::ControlInputs, &[])]
+    }
+    fn output(
+        &self,
+        _: usize,
+        _: &Ctx,
+        _: &[f64],
+        _: &[f64],
+        _: &Inputs<'_>,
+    ) -> Result<Payload, ModuleError> {
+        Ok(self.c.into())
+    }
+}

@@ -1,0 +1,158 @@
+//! The whole aircraft as one function: the composition of the rigid-body, aerodynamics
+//! and engine modules (the same library calls the nodes make at every stage), for the
+//! textbook check case, trim and linearization.
+
+use crate::engine::Engine;
+use crate::model::AeroModel;
+use atmos::Atmosphere;
+use lockstep::ConfigError;
+use msgs::{AeroLoads, ControlInputs, EngineOutput};
+use rigid::{
+    Derivatives, DynamicsError, FlightState, Gravity, Loads, MassProperties, RigidBody, FT_TO_M,
+    N_STATES,
+};
+use std::path::Path;
+
+/// Model options that are not properties of the aircraft.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ModelOptions {
+    pub atmosphere: Atmosphere,
+    pub gravity: Gravity,
+}
+
+/// One evaluation of the whole model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Evaluation {
+    pub rigid: Derivatives,
+    pub power_dot_pct_s: f64,
+    pub aero: AeroLoads,
+    pub engine: Option<EngineOutput>,
+}
+
+/// Rigid body + aerodynamics + engine + atmosphere.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Aircraft {
+    pub mass: MassProperties,
+    pub body: RigidBody,
+    pub aero: AeroModel,
+    pub engine: Option<Engine>,
+    pub options: ModelOptions,
+}
+
+impl Aircraft {
+    /// Loads the three files of an aircraft (the engine is optional).
+    pub fn load(
+        mass: &Path,
+        aero: &Path,
+        engine: Option<&Path>,
+        options: ModelOptions,
+    ) -> Result<Self, ConfigError> {
+        let mp = MassProperties::load(mass)?;
+        let aero = AeroModel::load(aero, mp.cg_m)?;
+        let engine = engine.map(Engine::load).transpose()?;
+        Ok(Self {
+            body: RigidBody::new(&mp, options.gravity, None),
+            mass: mp,
+            aero,
+            engine,
+            options,
+        })
+    }
+
+    /// Loads `mass.toml`, `aero.toml` and (if present) `engine.toml` from `dir`.
+    pub fn load_dir(dir: &Path, options: ModelOptions) -> Result<Self, ConfigError> {
+        let e = dir.join("engine.toml");
+        let e = e.exists().then_some(e);
+        Self::load(&dir.join("mass.toml"), &dir.join("aero.toml"), e.as_deref(), options)
+    }
+
+    /// Moves the c.g. (datum, body axes, m); the inertia is kept (as the book does).
+    pub fn set_cg(&mut self, cg_m: [f64; 3]) {
+        self.mass.cg_m = cg_m;
+        self.aero.set_cg(cg_m);
+    }
+
+    /// The derivative of the whole model at rigid state `x`, engine power (percent),
+    /// controls and wind (NED, m/s): aero and engine outputs from the rigid body's state
+    /// outputs, then the rigid-body derivative from them (the order of a stage).
+    pub fn evaluate(
+        &self,
+        x: &[f64; N_STATES],
+        power_pct: f64,
+        u: &ControlInputs,
+        wind_ned_m_s: [f64; 3],
+    ) -> Result<Evaluation, DynamicsError> {
+        let s = self.body.state_output(x);
+        let air = self.options.atmosphere.at(s.h_m);
+        let aero = self.aero.loads(&s, u, wind_ned_m_s, &air);
+        let engine = self.engine.as_ref().map(|e| e.output(&s, power_pct, &air));
+        let rigid = self
+            .body
+            .derivatives(x, &Loads::from_messages(&aero, engine.as_ref()))?;
+        Ok(Evaluation {
+            rigid,
+            power_dot_pct_s: if self.engine.is_some() {
+                Engine::power_dot(power_pct, u.throttle)
+            } else {
+                0.0
+            },
+            aero,
+            engine,
+        })
+    }
+
+    /// The Stevens & Lewis 13-state derivative in the book's variables and units:
+    /// state [VT ft/s, alpha, beta, phi, theta, psi rad, p, q, r rad/s, north, east,
+    /// altitude ft, power %], controls [throttle, elevator, aileron, rudder deg];
+    /// returns [VT' ft/s^2, alpha', beta', phi', theta', psi', p', q', r', north',
+    /// east', altitude' ft/s, power' %/s]. The conversion to and from SI is exact; the
+    /// Euler-angle rates are the kinematic relation applied to the body rates.
+    pub fn stevens_xdot(
+        &self,
+        state: &[f64; 13],
+        controls: &[f64; 4],
+    ) -> Result<[f64; 13], DynamicsError> {
+        let x = rigid::state_from_flight(&FlightState {
+            v_m_s: state[0] * FT_TO_M,
+            alpha_rad: state[1],
+            beta_rad: state[2],
+            phi_rad: state[3],
+            theta_rad: state[4],
+            psi_rad: state[5],
+            p_rad_s: state[6],
+            q_rad_s: state[7],
+            r_rad_s: state[8],
+            north_m: state[9] * FT_TO_M,
+            east_m: state[10] * FT_TO_M,
+            h_m: state[11] * FT_TO_M,
+        });
+        let rad = 1.0 / self.aero.deg_per_rad();
+        let u = ControlInputs {
+            throttle: controls[0],
+            elevator_rad: controls[1] * rad,
+            aileron_rad: controls[2] * rad,
+            rudder_rad: controls[3] * rad,
+        };
+        let e = self.evaluate(&x, state[12], &u, [0.0; 3])?;
+        let d = &e.rigid;
+        let (phi, theta) = (state[3], state[4]);
+        let (p, q, r) = (state[6], state[7], state[8]);
+        let (sf, cf) = phi.sin_cos();
+        let qsr = q * sf + r * cf;
+        Ok([
+            d.v_dot_m_s2 / FT_TO_M,
+            d.alpha_dot_rad_s,
+            d.beta_dot_rad_s,
+            p + theta.tan() * qsr,
+            q * cf - r * sf,
+            qsr / theta.cos(),
+            d.omega_dot_rad_s2[0],
+            d.omega_dot_rad_s2[1],
+            d.omega_dot_rad_s2[2],
+            d.dx[10] / FT_TO_M,
+            d.dx[11] / FT_TO_M,
+            -d.dx[12] / FT_TO_M,
+            e.power_dot_pct_s,
+        ])
+    }
+}

@@ -1,0 +1,157 @@
+//! Propulsion: the F-16 engine of the Stevens & Lewis model (`model = "stevens_f16"`).
+//!
+//! - throttle gearing `tgear`: commanded power (percent) = 64.94 throttle below
+//!   throttle 0.77, else 217.38 throttle - 117.38;
+//! - a first-order power lag with its own state (percent), whose time constant depends
+//!   on the power change (`rtau`), with the afterburner light-off and shut-down handled
+//!   as intermediate targets (60 % going up, 40 % going down) when crossing 50 %;
+//! - thrust from the idle, military and maximum tables (Mach x altitude), interpolated
+//!   in power: idle..military over 0..50 %, military..maximum over 50..100 %;
+//! - constant angular momentum of the rotor along body +x (160 slug ft^2/s), acting
+//!   through the rigid body's gyroscopic term; thrust along body +x through the c.g.
+
+use crate::table::{load_tables, Table, TableConfig};
+use crate::vars::Var;
+use atmos::Air;
+use lockstep::scenario::load_toml;
+use lockstep::ConfigError;
+use msgs::{EngineOutput, RigidBodyState};
+use rigid::{Units, FT_TO_M, SLUG_FT2_TO_KG_M2};
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// lbf -> N (exact).
+pub const LBF_TO_N: f64 = 4.448_221_615_260_5;
+
+/// The engine file (e.g. `configs/aircraft/f16/engine.toml`).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EngineFile {
+    #[serde(default)]
+    pub description: String,
+    /// Engine model; only `"stevens_f16"`.
+    pub model: String,
+    /// Units of thrust (N or lbf) and angular momentum (kg m^2/s or slug ft^2/s).
+    pub units: Units,
+    /// Angular momentum of the rotating machinery, body axes.
+    pub angular_momentum: [f64; 3],
+    #[serde(default)]
+    pub breakpoints: BTreeMap<String, Vec<f64>>,
+    /// `THRUST_IDLE`, `THRUST_MIL`, `THRUST_MAX`.
+    pub tables: BTreeMap<String, TableConfig>,
+}
+
+/// A loaded engine.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Engine {
+    idle: Table,
+    mil: Table,
+    max: Table,
+    thrust_to_n: f64,
+    h_kg_m2_s: [f64; 3],
+}
+
+impl Engine {
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let (f, _): (EngineFile, String) = load_toml(path)?;
+        Self::from_file(&f, path)
+    }
+
+    pub fn from_file(f: &EngineFile, path: &Path) -> Result<Self, ConfigError> {
+        if f.model != "stevens_f16" {
+            return Err(ConfigError::new(
+                path,
+                "model",
+                format!("unknown engine model '{}' (known: stevens_f16)", f.model),
+            ));
+        }
+        // The one place engine data become SI.
+        let (thrust_to_n, h_k) = match f.units {
+            Units::Si => (1.0, 1.0),
+            Units::UsCustomary => (LBF_TO_N, SLUG_FT2_TO_KG_M2),
+        };
+        let mut t = load_tables(&f.tables, &f.breakpoints, path)?;
+        let mut take = |n: &str| {
+            let tab = t.remove(n).ok_or_else(|| {
+                ConfigError::new(path, format!("tables.{n}"), "missing (the stevens_f16 engine needs THRUST_IDLE, THRUST_MIL, THRUST_MAX)")
+            })?;
+            if let Some(v) = tab.vars().find(|v| !matches!(v, Var::Mach | Var::AltitudeFt | Var::AltitudeM)) {
+                return Err(ConfigError::new(
+                    path,
+                    format!("tables.{n}.axes"),
+                    format!("thrust tables take mach and altitude_ft/altitude_m, not '{}'", v.name()),
+                ));
+            }
+            Ok(tab)
+        };
+        Ok(Self {
+            idle: take("THRUST_IDLE")?,
+            mil: take("THRUST_MIL")?,
+            max: take("THRUST_MAX")?,
+            thrust_to_n,
+            h_kg_m2_s: f.angular_momentum.map(|v| v * h_k),
+        })
+    }
+
+    /// Commanded power (percent) of a throttle position (`tgear`).
+    pub fn commanded_power(throttle: f64) -> f64 {
+        if throttle <= 0.77 {
+            64.94 * throttle
+        } else {
+            217.38 * throttle - 117.38
+        }
+    }
+
+    /// Reciprocal time constant (1/s) of a power change `dp` (percent) (`rtau`).
+    fn rtau(dp: f64) -> f64 {
+        if dp <= 25.0 {
+            1.0
+        } else if dp >= 50.0 {
+            0.1
+        } else {
+            1.9 - 0.036 * dp
+        }
+    }
+
+    /// Power rate (percent/s) at power `p` (percent) and throttle (`pdot`).
+    pub fn power_dot(p: f64, throttle: f64) -> f64 {
+        let pc = Self::commanded_power(throttle);
+        match (pc >= 50.0, p >= 50.0) {
+            (true, true) => 5.0 * (pc - p),
+            (true, false) => Self::rtau(60.0 - p) * (60.0 - p),
+            (false, true) => 5.0 * (40.0 - p),
+            (false, false) => Self::rtau(pc - p) * (pc - p),
+        }
+    }
+
+    /// Thrust, N, at power (percent), altitude and Mach.
+    pub fn thrust_n(&self, power_pct: f64, h_m: f64, mach: f64) -> f64 {
+        let mut vals = [0.0; Var::COUNT];
+        vals[Var::Mach as usize] = mach;
+        vals[Var::AltitudeM as usize] = h_m;
+        vals[Var::AltitudeFt as usize] = h_m / FT_TO_M;
+        let tmil = self.mil.eval(&vals);
+        let t = if power_pct < 50.0 {
+            let tidl = self.idle.eval(&vals);
+            tidl + (tmil - tidl) * power_pct * 0.02
+        } else {
+            let tmax = self.max.eval(&vals);
+            tmil + (tmax - tmil) * (power_pct - 50.0) * 0.02
+        };
+        t * self.thrust_to_n
+    }
+
+    /// The engine output for the rigid body's state (Mach from its Earth-relative
+    /// speed and the air at its altitude) and the power state.
+    pub fn output(&self, s: &RigidBodyState, power_pct: f64, air: &Air) -> EngineOutput {
+        let t = self.thrust_n(power_pct, s.h_m, s.v_m_s / air.speed_of_sound_m_s);
+        EngineOutput {
+            thrust_n: t,
+            force_body_n: [t, 0.0, 0.0],
+            moment_body_n_m: [0.0; 3],
+            angular_momentum_body_kg_m2_s: self.h_kg_m2_s,
+            power_pct,
+        }
+    }
+}

@@ -1,0 +1,323 @@
+//! The coefficient build-up (paper Eq. 22) defined in the aircraft's aero file.
+//!
+//! Each coefficient is a sum of terms; a term is `gain x table(args) x var1 x var2 ...`
+//! (table and variables optional). Force coefficients are body axes `CX, CY, CZ` or the
+//! paper's normal/axial pair `CA` (= -CX), `CN` (= -CZ); moments `Cl, Cm, Cn` about the
+//! file's moment reference point, transferred to the actual c.g. in code:
+//! `M_cg = M_ref + (r_ref - r_cg) x F` (with the total aerodynamic force).
+//!
+//! A term containing `alpha_dot_hat` (= alpha-dot c/2V) contributes to the alpha-dot
+//! part of the loads (`force_per_alpha_dot_n_s`, ...), which the rigid body solves
+//! exactly (see the `rigid` crate docs); such a term may contain it once, and no table
+//! may be indexed by it, so the loads stay affine in alpha-dot.
+
+use crate::table::{load_tables, Table, TableConfig};
+use crate::vars::Var;
+use atmos::Air;
+use lockstep::scenario::load_toml;
+use lockstep::ConfigError;
+use msgs::{AeroLoads, ControlInputs, RigidBodyState};
+use rigid::{dcm_body_from_ned, Units, FT_TO_M};
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// Reference geometry in config (file units: m and m^2, or ft and ft^2).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReferenceConfig {
+    pub wing_area: f64,
+    pub span: f64,
+    pub chord: f64,
+    /// The point the moment coefficients are about, body axes from the datum.
+    pub moment_reference: [f64; 3],
+}
+
+/// One term in config.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TermConfig {
+    pub table: Option<String>,
+    #[serde(default = "one")]
+    pub gain: f64,
+    #[serde(default)]
+    pub vars: Vec<String>,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// The aero file (e.g. `configs/aircraft/f16/aero.toml`).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AeroFile {
+    #[serde(default)]
+    pub description: String,
+    /// Units of the reference geometry (table arguments carry their unit in their name).
+    pub units: Units,
+    /// Degrees per radian for the `_deg` variables (the F-16 source rounds it: 57.29578).
+    pub deg_per_rad: Option<f64>,
+    pub reference: ReferenceConfig,
+    #[serde(default)]
+    pub breakpoints: BTreeMap<String, Vec<f64>>,
+    #[serde(default)]
+    pub tables: BTreeMap<String, TableConfig>,
+    pub coefficients: BTreeMap<String, Vec<TermConfig>>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+struct Term {
+    table: Option<usize>,
+    gain: f64,
+    vars: Vec<Var>,
+    alpha_dot: bool,
+}
+
+/// Coefficient slots: CX, CY, CZ, Cl, Cm, Cn.
+const SLOTS: [&str; 6] = ["CX", "CY", "CZ", "Cl", "Cm", "Cn"];
+
+/// A loaded aerodynamic model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AeroModel {
+    tables: Vec<Table>,
+    coeffs: [Vec<Term>; 6],
+    s_m2: f64,
+    b_m: f64,
+    c_m: f64,
+    ref_m: [f64; 3],
+    cg_m: [f64; 3],
+    deg_per_rad: f64,
+}
+
+impl AeroModel {
+    /// Loads an aero file; `cg_m` is the c.g. (datum, body axes, m) the moments are
+    /// transferred to. Errors name the file and the field.
+    pub fn load(path: &Path, cg_m: [f64; 3]) -> Result<Self, ConfigError> {
+        let (f, _): (AeroFile, String) = load_toml(path)?;
+        Self::from_file(&f, path, cg_m)
+    }
+
+    pub fn from_file(f: &AeroFile, path: &Path, cg_m: [f64; 3]) -> Result<Self, ConfigError> {
+        let err = |field: String, m: String| ConfigError::new(path, field, m);
+        // The one place aero-file lengths become SI.
+        let len = match f.units {
+            Units::Si => 1.0,
+            Units::UsCustomary => FT_TO_M,
+        };
+        let r = &f.reference;
+        for (n, v) in [("wing_area", r.wing_area), ("span", r.span), ("chord", r.chord)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(err(format!("reference.{n}"), format!("must be > 0, got {v}")));
+            }
+        }
+        let deg_per_rad = f.deg_per_rad.unwrap_or(180.0 / std::f64::consts::PI);
+        if !(deg_per_rad.is_finite() && (deg_per_rad - 57.2958).abs() < 0.01) {
+            return Err(err("deg_per_rad".into(), format!("expected about 57.2958, got {deg_per_rad}")));
+        }
+        let by_name = load_tables(&f.tables, &f.breakpoints, path)?;
+        let names: Vec<String> = by_name.keys().cloned().collect();
+        let tables: Vec<Table> = by_name.into_values().collect();
+        let mut coeffs: [Vec<Term>; 6] = Default::default();
+        let mut seen = [None::<&str>; 6];
+        for (key, terms) in &f.coefficients {
+            let (slot, sign) = match key.as_str() {
+                "CX" => (0, 1.0),
+                "CA" => (0, -1.0),
+                "CY" => (1, 1.0),
+                "CZ" => (2, 1.0),
+                "CN" => (2, -1.0),
+                "Cl" => (3, 1.0),
+                "Cm" => (4, 1.0),
+                "Cn" => (5, 1.0),
+                other => {
+                    return Err(err(
+                        format!("coefficients.{other}"),
+                        "unknown coefficient (known: CX or CA, CY, CZ or CN, Cl, Cm, Cn)".into(),
+                    ))
+                }
+            };
+            if let Some(prev) = seen[slot] {
+                return Err(err(
+                    format!("coefficients.{key}"),
+                    format!("{key} and {prev} are the same axis: give one"),
+                ));
+            }
+            seen[slot] = Some(key.as_str());
+            for (i, t) in terms.iter().enumerate() {
+                let field = format!("coefficients.{key}[{i}]");
+                let table = match &t.table {
+                    None => None,
+                    Some(tn) => Some(names.iter().position(|n| n == tn).ok_or_else(|| {
+                        err(
+                            format!("{field}.table"),
+                            format!("no table named '{tn}' (tables: {})", names.join(", ")),
+                        )
+                    })?),
+                };
+                let mut vars = Vec::new();
+                let mut alpha_dot = false;
+                for v in &t.vars {
+                    let var = Var::from_name(v).ok_or_else(|| {
+                        err(
+                            format!("{field}.vars"),
+                            format!("unknown variable '{v}' (known: {})", Var::names().join(", ")),
+                        )
+                    })?;
+                    if var == Var::AlphaDotHat {
+                        if alpha_dot {
+                            return Err(err(
+                                format!("{field}.vars"),
+                                "alpha_dot_hat may appear once per term (the loads must be linear in it)".into(),
+                            ));
+                        }
+                        alpha_dot = true;
+                    } else {
+                        vars.push(var);
+                    }
+                }
+                if !t.gain.is_finite() {
+                    return Err(err(format!("{field}.gain"), "must be finite".into()));
+                }
+                coeffs[slot].push(Term {
+                    table,
+                    gain: sign * t.gain,
+                    vars,
+                    alpha_dot,
+                });
+            }
+        }
+        Ok(Self {
+            tables,
+            coeffs,
+            s_m2: r.wing_area * len * len,
+            b_m: r.span * len,
+            c_m: r.chord * len,
+            ref_m: r.moment_reference.map(|v| v * len),
+            cg_m,
+            deg_per_rad,
+        })
+    }
+
+    pub fn set_cg(&mut self, cg_m: [f64; 3]) {
+        self.cg_m = cg_m;
+    }
+    /// Degrees per radian of the `_deg` variables.
+    pub fn deg_per_rad(&self) -> f64 {
+        self.deg_per_rad
+    }
+    pub fn chord_m(&self) -> f64 {
+        self.c_m
+    }
+    pub fn reference_point_m(&self) -> [f64; 3] {
+        self.ref_m
+    }
+
+    /// The coefficient names in slot order (for reports).
+    pub fn slots() -> [&'static str; 6] {
+        SLOTS
+    }
+
+    /// Coefficients (CX..Cn) at the given air data: (alpha-dot-free part, per
+    /// rad/s of alpha-dot), moments about the reference point.
+    #[inline]
+    fn coefficients(&self, vals: &[f64; Var::COUNT], ad_scale: f64) -> ([f64; 6], [f64; 6]) {
+        let mut c0 = [0.0; 6];
+        let mut c1 = [0.0; 6];
+        for (k, terms) in self.coeffs.iter().enumerate() {
+            for t in terms {
+                let mut v = t.gain;
+                if let Some(i) = t.table {
+                    v *= self.tables[i].eval(vals);
+                }
+                for &x in &t.vars {
+                    v *= vals[x as usize];
+                }
+                if t.alpha_dot {
+                    c1[k] += v * ad_scale;
+                } else {
+                    c0[k] += v;
+                }
+            }
+        }
+        (c0, c1)
+    }
+
+    /// The aerodynamic loads (SI, body axes, about the c.g.) for the rigid body's state,
+    /// the surface deflections, the wind (NED, m/s) and the air at the aircraft.
+    pub fn loads(
+        &self,
+        s: &RigidBodyState,
+        u: &ControlInputs,
+        wind_ned_m_s: [f64; 3],
+        air: &Air,
+    ) -> AeroLoads {
+        let c = dcm_body_from_ned(&s.body_from_ned);
+        let wb: [f64; 3] = std::array::from_fn(|i| {
+            c[i][0] * wind_ned_m_s[0] + c[i][1] * wind_ned_m_s[1] + c[i][2] * wind_ned_m_s[2]
+        });
+        let va: [f64; 3] = std::array::from_fn(|i| s.velocity_body_m_s[i] - wb[i]);
+        let vt = (va[0] * va[0] + va[1] * va[1] + va[2] * va[2]).sqrt();
+        let (alpha, beta) = if vt > 0.0 {
+            (va[2].atan2(va[0]), (va[1] / vt).clamp(-1.0, 1.0).asin())
+        } else {
+            (0.0, 0.0)
+        };
+        let qbar = 0.5 * air.density_kg_m3 * vt * vt;
+        let mach = vt / air.speed_of_sound_m_s;
+        let half_v = if vt > 0.0 { 0.5 / vt } else { 0.0 };
+        let d = self.deg_per_rad;
+        let mut vals = [0.0; Var::COUNT];
+        let mut set = |v: Var, x: f64| vals[v as usize] = x;
+        set(Var::AlphaRad, alpha);
+        set(Var::AlphaDeg, alpha * d);
+        set(Var::BetaRad, beta);
+        set(Var::BetaDeg, beta * d);
+        set(Var::AbsBetaRad, beta.abs());
+        set(Var::AbsBetaDeg, beta.abs() * d);
+        set(Var::SignBeta, if beta < 0.0 { -1.0 } else { 1.0 });
+        set(Var::ElevatorRad, u.elevator_rad);
+        set(Var::ElevatorDeg, u.elevator_rad * d);
+        set(Var::AileronRad, u.aileron_rad);
+        set(Var::AileronDeg, u.aileron_rad * d);
+        set(Var::RudderRad, u.rudder_rad);
+        set(Var::RudderDeg, u.rudder_rad * d);
+        set(Var::Mach, mach);
+        set(Var::AltitudeM, s.h_m);
+        set(Var::AltitudeFt, s.h_m / FT_TO_M);
+        set(Var::QbarPa, qbar);
+        set(Var::AirspeedMS, vt);
+        set(Var::PHat, s.p_rad_s * self.b_m * half_v);
+        set(Var::QHat, s.q_rad_s * self.c_m * half_v);
+        set(Var::RHat, s.r_rad_s * self.b_m * half_v);
+        set(Var::AlphaDotHat, 0.0);
+        let (c0, c1) = self.coefficients(&vals, self.c_m * half_v);
+        let qs = qbar * self.s_m2;
+        let dims = |c: &[f64; 6]| -> ([f64; 3], [f64; 3]) {
+            let f = [qs * c[0], qs * c[1], qs * c[2]];
+            let m_ref = [qs * self.b_m * c[3], qs * self.c_m * c[4], qs * self.b_m * c[5]];
+            // Transfer from the moment reference to the c.g.: M_cg = M_ref + r x F.
+            let r: [f64; 3] = std::array::from_fn(|i| self.ref_m[i] - self.cg_m[i]);
+            let m = [
+                m_ref[0] + r[1] * f[2] - r[2] * f[1],
+                m_ref[1] + r[2] * f[0] - r[0] * f[2],
+                m_ref[2] + r[0] * f[1] - r[1] * f[0],
+            ];
+            (f, m)
+        };
+        let (f0, m0) = dims(&c0);
+        let (f1, m1) = dims(&c1);
+        AeroLoads {
+            force_body_n: f0,
+            moment_body_n_m: m0,
+            force_per_alpha_dot_n_s: f1,
+            moment_per_alpha_dot_n_m_s: m1,
+            wind_body_m_s: wb,
+            airspeed_m_s: vt,
+            alpha_air_rad: alpha,
+            beta_air_rad: beta,
+            mach,
+            qbar_pa: qbar,
+        }
+    }
+}

@@ -1,0 +1,353 @@
+//! N-dimensional tables (1-D to 4-D) with multilinear interpolation.
+//!
+//! Each axis finds its cell in one of two ways, chosen at load:
+//! - equally spaced breakpoints: the paper's direct index (Eq. 23),
+//!   `J = INT((x - x0)/dx)` limited to `0..=Jmax-1`, no search;
+//! - otherwise a binary search.
+//!
+//! Beyond the ends each table extrapolates as its config says, per table or per axis:
+//! `"linear"` (the end interval continued, as the F-16 data needs) or `"clamp"` (the end
+//! value held).
+
+use crate::vars::Var;
+use lockstep::ConfigError;
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// The largest number of axes a table may have.
+pub const MAX_DIMS: usize = 4;
+
+/// What a table does outside its breakpoints.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Extrapolation {
+    Linear,
+    Clamp,
+}
+
+/// One extrapolation for the whole table, or one per axis.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(untagged)]
+pub enum ExtrapolationSpec {
+    One(Extrapolation),
+    PerAxis(Vec<Extrapolation>),
+}
+
+/// A table in config.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TableConfig {
+    #[serde(default)]
+    pub description: String,
+    #[serde(default)]
+    pub units: String,
+    /// The variable of each axis (e.g. `["elevator_deg", "alpha_deg"]`), slowest first.
+    pub axes: Vec<String>,
+    /// Breakpoints of each axis; if absent, `[breakpoints]` of the file by axis name.
+    pub breakpoints: Option<Vec<Vec<f64>>>,
+    pub extrapolate: ExtrapolationSpec,
+    /// Row-major values: nested arrays, one level per axis (the last axis fastest), or a
+    /// flat array of the product of the breakpoint counts.
+    pub values: toml::Value,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+struct Axis {
+    var: Var,
+    bp: Vec<f64>,
+    /// (x0, 1/dx) when equally spaced.
+    uniform: Option<(f64, f64)>,
+    extrap: Extrapolation,
+}
+
+impl Axis {
+    /// The cell index and the weight of its upper corner.
+    #[inline]
+    fn locate(&self, x: f64) -> (usize, f64) {
+        let n = self.bp.len();
+        let x = match self.extrap {
+            Extrapolation::Clamp => x.clamp(self.bp[0], self.bp[n - 1]),
+            Extrapolation::Linear => x,
+        };
+        if let Some((x0, inv_dx)) = self.uniform {
+            // Eq. 23: the index by arithmetic, limited to the table's intervals.
+            let s = (x - x0) * inv_dx;
+            let j = (s.floor().max(0.0) as usize).min(n - 2);
+            (j, s - j as f64)
+        } else {
+            let j = self
+                .bp
+                .partition_point(|&b| b <= x)
+                .saturating_sub(1)
+                .min(n - 2);
+            (j, (x - self.bp[j]) / (self.bp[j + 1] - self.bp[j]))
+        }
+    }
+}
+
+/// A loaded, checked table.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Table {
+    pub name: String,
+    axes: Vec<Axis>,
+    values: Vec<f64>,
+    strides: Vec<usize>,
+}
+
+impl Table {
+    /// The variables of the axes, slowest first.
+    pub fn vars(&self) -> impl Iterator<Item = Var> + '_ {
+        self.axes.iter().map(|a| a.var)
+    }
+
+    /// The value at the axis variables' values in `vals` (indexed by [`Var`]).
+    #[inline]
+    pub fn eval(&self, vals: &[f64]) -> f64 {
+        let d = self.axes.len();
+        let mut idx = [0usize; MAX_DIMS];
+        let mut w = [0.0f64; MAX_DIMS];
+        for (k, a) in self.axes.iter().enumerate() {
+            let (j, t) = a.locate(vals[a.var as usize]);
+            idx[k] = j;
+            w[k] = t;
+        }
+        let base: usize = (0..d).map(|k| idx[k] * self.strides[k]).sum();
+        let mut sum = 0.0;
+        for corner in 0..(1usize << d) {
+            let mut wt = 1.0;
+            let mut off = base;
+            for k in 0..d {
+                if corner >> k & 1 == 1 {
+                    wt *= w[k];
+                    off += self.strides[k];
+                } else {
+                    wt *= 1.0 - w[k];
+                }
+            }
+            sum += wt * self.values[off];
+        }
+        sum
+    }
+
+    /// Builds a table from config, checking it; errors name the file and `tables.<name>`.
+    pub fn from_config(
+        name: &str,
+        c: &TableConfig,
+        shared: &BTreeMap<String, Vec<f64>>,
+        path: &Path,
+    ) -> Result<Self, ConfigError> {
+        let field = |f: &str| format!("tables.{name}.{f}");
+        let err = |f: &str, m: String| ConfigError::new(path, field(f), m);
+        let d = c.axes.len();
+        if d == 0 || d > MAX_DIMS {
+            return Err(err("axes", format!("a table has 1 to {MAX_DIMS} axes, got {d}")));
+        }
+        let extraps = match &c.extrapolate {
+            ExtrapolationSpec::One(e) => vec![*e; d],
+            ExtrapolationSpec::PerAxis(v) if v.len() == d => v.clone(),
+            ExtrapolationSpec::PerAxis(v) => {
+                return Err(err(
+                    "extrapolate",
+                    format!("{} entries for {d} axes", v.len()),
+                ))
+            }
+        };
+        let mut axes = Vec::with_capacity(d);
+        for (k, vname) in c.axes.iter().enumerate() {
+            let var = Var::from_name(vname).filter(|v| v.is_table_argument()).ok_or_else(|| {
+                err(
+                    "axes",
+                    format!(
+                        "unknown variable '{vname}' (table arguments: {})",
+                        Var::table_argument_names().join(", ")
+                    ),
+                )
+            })?;
+            let bp = match &c.breakpoints {
+                Some(b) => b.get(k).cloned().ok_or_else(|| {
+                    err("breakpoints", format!("no breakpoints for axis {k} ('{vname}')"))
+                })?,
+                None => shared.get(vname).cloned().ok_or_else(|| {
+                    ConfigError::new(
+                        path,
+                        format!("breakpoints.{vname}"),
+                        format!("table '{name}' has axis '{vname}' but the file has no such breakpoints"),
+                    )
+                })?,
+            };
+            if bp.len() < 2 {
+                return Err(err("axes", format!("axis '{vname}' needs at least 2 breakpoints, has {}", bp.len())));
+            }
+            if let Some(i) = (1..bp.len()).find(|&i| !(bp[i] > bp[i - 1]) || !bp[i].is_finite()) {
+                return Err(err(
+                    "breakpoints",
+                    format!(
+                        "breakpoints of axis '{vname}' must be finite and strictly increasing: {} then {} (at {i})",
+                        bp[i - 1], bp[i]
+                    ),
+                ));
+            }
+            let dx = bp[1] - bp[0];
+            let uniform = bp
+                .windows(2)
+                .all(|p| ((p[1] - p[0]) - dx).abs() <= 1e-12 * dx.abs().max(bp[0].abs()))
+                .then_some((bp[0], 1.0 / dx));
+            axes.push(Axis {
+                var,
+                bp,
+                uniform,
+                extrap: extraps[k],
+            });
+        }
+        let mut values = Vec::new();
+        let counts: Vec<usize> = axes.iter().map(|a| a.bp.len()).collect();
+        let total: usize = counts.iter().product();
+        match &c.values {
+            toml::Value::Array(a) if a.iter().all(|v| !v.is_array()) => {
+                flatten(&c.values, &[total], 0, &mut values, &|m| err("values", m))?;
+                let _ = a;
+            }
+            v => flatten(v, &counts, 0, &mut values, &|m| err("values", m))?,
+        }
+        if values.len() != total {
+            return Err(err(
+                "values",
+                format!("{} values, expected {} (breakpoint counts {:?})", values.len(), total, counts),
+            ));
+        }
+        let mut strides = vec![1usize; d];
+        for k in (0..d.saturating_sub(1)).rev() {
+            strides[k] = strides[k + 1] * counts[k + 1];
+        }
+        Ok(Self {
+            name: name.to_owned(),
+            axes,
+            values,
+            strides,
+        })
+    }
+}
+
+fn flatten(
+    v: &toml::Value,
+    counts: &[usize],
+    level: usize,
+    out: &mut Vec<f64>,
+    err: &dyn Fn(String) -> ConfigError,
+) -> Result<(), ConfigError> {
+    let toml::Value::Array(a) = v else {
+        return Err(err(format!("expected an array at nesting level {level}")));
+    };
+    if a.len() != counts[level] {
+        return Err(err(format!(
+            "wrong value count: {} entries at nesting level {level} (element {} so far), expected {} (breakpoint counts {:?})",
+            a.len(),
+            out.len(),
+            counts[level],
+            counts
+        )));
+    }
+    for x in a {
+        if level + 1 < counts.len() {
+            flatten(x, counts, level + 1, out, err)?;
+        } else {
+            let f = match x {
+                toml::Value::Float(f) => *f,
+                toml::Value::Integer(i) => *i as f64,
+                other => return Err(err(format!("expected a number, got {other}"))),
+            };
+            if !f.is_finite() {
+                return Err(err(format!("non-finite value {f}")));
+            }
+            out.push(f);
+        }
+    }
+    Ok(())
+}
+
+/// Loads every table of a file.
+pub fn load_tables(
+    tables: &BTreeMap<String, TableConfig>,
+    shared: &BTreeMap<String, Vec<f64>>,
+    path: &Path,
+) -> Result<BTreeMap<String, Table>, ConfigError> {
+    tables
+        .iter()
+        .map(|(n, c)| Table::from_config(n, c, shared, path).map(|t| (n.clone(), t)))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn table(text: &str) -> Result<Table, ConfigError> {
+        #[derive(Deserialize)]
+        struct F {
+            #[serde(default)]
+            breakpoints: BTreeMap<String, Vec<f64>>,
+            t: TableConfig,
+        }
+        let p = Path::new("t.toml");
+        let f: F = lockstep::scenario::parse_toml(p, text)?;
+        Table::from_config("t", &f.t, &f.breakpoints, p)
+    }
+
+    /// Linear interpolation and extrapolation of f = 2 + 3 x (exact for linear data),
+    /// uniform (Eq. 23) and non-uniform (binary search) breakpoints giving the same
+    /// answer; clamp holds the end value. Tolerance: rounding, 1e-12.
+    #[test]
+    fn interpolates_and_extrapolates_linear_data_exactly() {
+        let u = table("[breakpoints]\nalpha_deg = [0.0, 5.0, 10.0]\n[t]\naxes = [\"alpha_deg\"]\nextrapolate = \"linear\"\nvalues = [2.0, 17.0, 32.0]\n").unwrap();
+        let n = table("[t]\naxes = [\"alpha_deg\"]\nbreakpoints = [[0.0, 4.0, 10.0]]\nextrapolate = \"linear\"\nvalues = [2.0, 14.0, 32.0]\n").unwrap();
+        let c = table("[t]\naxes = [\"alpha_deg\"]\nbreakpoints = [[0.0, 4.0, 10.0]]\nextrapolate = \"clamp\"\nvalues = [2.0, 14.0, 32.0]\n").unwrap();
+        assert!(u.axes[0].uniform.is_some() && n.axes[0].uniform.is_none());
+        let mut vals = vec![0.0; Var::COUNT];
+        for x in [-7.0, 0.0, 2.5, 4.0, 7.3, 10.0, 13.0] {
+            vals[Var::AlphaDeg as usize] = x;
+            assert!((u.eval(&vals) - (2.0 + 3.0 * x)).abs() < 1e-12, "{x}");
+            assert!((n.eval(&vals) - (2.0 + 3.0 * x)).abs() < 1e-12, "{x}");
+            let xc = x.clamp(0.0, 10.0);
+            assert!((c.eval(&vals) - (2.0 + 3.0 * xc)).abs() < 1e-12, "{x}");
+        }
+    }
+
+    /// A 3-D table of a trilinear function x + 10 y + 100 z + x y z... multilinear
+    /// interpolation reproduces any function linear in each argument exactly.
+    #[test]
+    fn three_d_multilinear_exact() {
+        let f = |x: f64, y: f64, z: f64| 1.0 + x + 10.0 * y + 100.0 * z + 0.5 * x * y * z;
+        let (xs, ys, zs) = ([0.0, 1.0], [0.0, 2.0, 3.0], [-1.0, 1.0]);
+        let mut rows = Vec::new();
+        for x in xs {
+            let mut r1 = Vec::new();
+            for y in ys {
+                let r2: Vec<String> = zs.iter().map(|&z| format!("{:?}", f(x, y, z))).collect();
+                r1.push(format!("[{}]", r2.join(",")));
+            }
+            rows.push(format!("[{}]", r1.join(",")));
+        }
+        let text = format!("[t]\naxes = [\"alpha_deg\", \"beta_deg\", \"mach\"]\nbreakpoints = [[0.0, 1.0], [0.0, 2.0, 3.0], [-1.0, 1.0]]\nextrapolate = \"linear\"\nvalues = [{}]\n", rows.join(","));
+        let t = table(&text).unwrap();
+        let mut vals = vec![0.0; Var::COUNT];
+        for (x, y, z) in [(0.3, 2.5, 0.2), (1.5, -1.0, 2.0), (0.0, 3.0, -1.0)] {
+            vals[Var::AlphaDeg as usize] = x;
+            vals[Var::BetaDeg as usize] = y;
+            vals[Var::Mach as usize] = z;
+            assert!((t.eval(&vals) - f(x, y, z)).abs() < 1e-10);
+        }
+    }
+
+    #[test]
+    fn bad_tables_name_the_file_and_field() {
+        let e = table("[t]\naxes = [\"alpha_deg\", \"beta_deg\"]\nbreakpoints = [[0.0, 1.0], [0.0, 2.0, 3.0]]\nextrapolate = \"linear\"\nvalues = [[1.0, 2.0, 3.0], [1.0, 2.0]]\n").unwrap_err();
+        assert_eq!(e.field, "tables.t.values");
+        assert!(e.to_string().starts_with("t.toml: tables.t.values: wrong value count"), "{e}");
+        let e = table("[t]\naxes = [\"alpha_deg\"]\nbreakpoints = [[0.0, 2.0, 1.0]]\nextrapolate = \"linear\"\nvalues = [1.0, 2.0, 3.0]\n").unwrap_err();
+        assert_eq!(e.field, "tables.t.breakpoints");
+        assert!(e.message.contains("strictly increasing"));
+        let e = table("[t]\naxes = [\"alpha_degrees\"]\nbreakpoints = [[0.0, 2.0]]\nextrapolate = \"linear\"\nvalues = [1.0, 2.0]\n").unwrap_err();
+        assert!(e.message.contains("unknown variable 'alpha_degrees'"));
+    }
+}

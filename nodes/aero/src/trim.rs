@@ -1,0 +1,304 @@
+//! Trim of the whole nonlinear model ([`Aircraft`]): steady wings-level flight, a
+//! steady coordinated level turn, and a (instantaneous) steady pull-up, as in Stevens &
+//! Lewis section 3.6.
+//!
+//! Unknowns: throttle, elevator, aileron, rudder, alpha, beta. Equations: V' = alpha' =
+//! beta' = p' = q' = r' = 0 (the other derivatives vanish or are kinematic), with the
+//! engine power at its equilibrium tgear(throttle) and zero flight-path angle. The
+//! constraints that fix the rest of the state:
+//! - level: phi = 0, theta = alpha, p = q = r = 0;
+//! - turn at psi' = w: tan(phi) = G cos(beta)/(cos(alpha) - G sin(alpha) sin(beta)),
+//!   G = w V/g; tan(theta) = (sin(phi) sin(beta) + cos(phi) sin(alpha) cos(beta)) /
+//!   (cos(alpha) cos(beta)); p = -w sin(theta), q = w sin(phi) cos(theta),
+//!   r = w cos(phi) cos(theta);
+//! - pull-up at q = w: theta = alpha, phi = p = r = 0.
+//!
+//! Newton's method with a central-difference Jacobian, a backtracking line search, and
+//! several starting angles of attack; the error names the residual that did not vanish.
+
+use crate::aircraft::Aircraft;
+use crate::engine::Engine;
+use msgs::ControlInputs;
+use rigid::{state_from_flight, FlightState};
+
+/// Which steady flight.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TrimKind {
+    Level,
+    /// Coordinated level turn at this turn rate (psi-dot), rad/s.
+    Turn { turn_rate_rad_s: f64 },
+    /// Pull-up at this pitch rate (q = theta-dot), rad/s.
+    PullUp { pitch_rate_rad_s: f64 },
+}
+
+/// The unknowns, for a starting guess and the result.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrimUnknowns {
+    pub throttle: f64,
+    pub elevator_rad: f64,
+    pub aileron_rad: f64,
+    pub rudder_rad: f64,
+    pub alpha_rad: f64,
+    pub beta_rad: f64,
+}
+
+impl TrimUnknowns {
+    fn to_array(self) -> [f64; 6] {
+        [
+            self.throttle,
+            self.elevator_rad,
+            self.aileron_rad,
+            self.rudder_rad,
+            self.alpha_rad,
+            self.beta_rad,
+        ]
+    }
+}
+
+/// What to trim.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrimSpec {
+    pub kind: TrimKind,
+    /// Airspeed, m/s.
+    pub airspeed_m_s: f64,
+    pub altitude_m: f64,
+    pub heading_rad: f64,
+    /// Starting point; `None` tries a few angles of attack.
+    pub guess: Option<TrimUnknowns>,
+    /// Convergence: every residual below this (m/s^2, rad/s, rad/s^2).
+    pub tolerance: f64,
+    pub max_iterations: usize,
+}
+
+impl TrimSpec {
+    pub fn new(kind: TrimKind, airspeed_m_s: f64, altitude_m: f64) -> Self {
+        Self {
+            kind,
+            airspeed_m_s,
+            altitude_m,
+            heading_rad: 0.0,
+            guess: None,
+            tolerance: 1e-10,
+            max_iterations: 60,
+        }
+    }
+}
+
+/// Names of the trim residuals, in order.
+pub const RESIDUALS: [&str; 6] = [
+    "V_dot_m_s2",
+    "alpha_dot_rad_s",
+    "beta_dot_rad_s",
+    "p_dot_rad_s2",
+    "q_dot_rad_s2",
+    "r_dot_rad_s2",
+];
+
+/// A converged trim.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrimResult {
+    pub state: FlightState,
+    pub controls: ControlInputs,
+    pub power_pct: f64,
+    pub residuals: [f64; 6],
+    pub iterations: usize,
+}
+
+/// Why a trim failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TrimError {
+    #[error("trim did not converge after {iterations} iterations: residual {residual} = {value:e} (tolerance {tolerance:e}); best point throttle {throttle}, elevator {elevator_rad} rad, alpha {alpha_rad} rad")]
+    NotConverged {
+        residual: &'static str,
+        value: f64,
+        tolerance: f64,
+        iterations: usize,
+        throttle: f64,
+        elevator_rad: f64,
+        alpha_rad: f64,
+    },
+    #[error("trim needs an engine (throttle is an unknown)")]
+    NoEngine,
+    #[error("bad trim request: {0}")]
+    BadSpec(String),
+    #[error("model: {0}")]
+    Model(String),
+}
+
+/// The flight state the constraints give for the unknowns `z`.
+pub fn flight_state(ac: &Aircraft, spec: &TrimSpec, z: &[f64; 6]) -> FlightState {
+    let (alpha, beta) = (z[4], z[5]);
+    let v = spec.airspeed_m_s;
+    let mut f = FlightState {
+        v_m_s: v,
+        alpha_rad: alpha,
+        beta_rad: beta,
+        psi_rad: spec.heading_rad,
+        h_m: spec.altitude_m,
+        ..Default::default()
+    };
+    match spec.kind {
+        TrimKind::Level => f.theta_rad = alpha,
+        TrimKind::PullUp { pitch_rate_rad_s } => {
+            f.theta_rad = alpha;
+            f.q_rad_s = pitch_rate_rad_s;
+        }
+        TrimKind::Turn { turn_rate_rad_s: w } => {
+            let g = ac.body.gravity().at(spec.altitude_m);
+            let gg = w * v / g;
+            let (sa, ca) = alpha.sin_cos();
+            let (sb, cb) = beta.sin_cos();
+            let phi = (gg * cb / (ca - gg * sa * sb)).atan();
+            let (sf, cf) = phi.sin_cos();
+            let theta = ((sf * sb + cf * sa * cb) / (ca * cb)).atan();
+            let (st, ct) = theta.sin_cos();
+            f.phi_rad = phi;
+            f.theta_rad = theta;
+            f.p_rad_s = -w * st;
+            f.q_rad_s = w * sf * ct;
+            f.r_rad_s = w * cf * ct;
+        }
+    }
+    f
+}
+
+fn controls(z: &[f64; 6]) -> ControlInputs {
+    ControlInputs {
+        throttle: z[0],
+        elevator_rad: z[1],
+        aileron_rad: z[2],
+        rudder_rad: z[3],
+    }
+}
+
+/// The six residuals at unknowns `z`.
+pub fn residuals(ac: &Aircraft, spec: &TrimSpec, z: &[f64; 6]) -> Result<[f64; 6], TrimError> {
+    let f = flight_state(ac, spec, z);
+    let x = state_from_flight(&f);
+    let power = Engine::commanded_power(z[0]);
+    let e = ac
+        .evaluate(&x, power, &controls(z), [0.0; 3])
+        .map_err(|e| TrimError::Model(e.to_string()))?;
+    let d = &e.rigid;
+    Ok([
+        d.v_dot_m_s2,
+        d.alpha_dot_rad_s,
+        d.beta_dot_rad_s,
+        d.omega_dot_rad_s2[0],
+        d.omega_dot_rad_s2[1],
+        d.omega_dot_rad_s2[2],
+    ])
+}
+
+fn norm(r: &[f64; 6]) -> f64 {
+    r.iter().map(|v| v * v).sum::<f64>().sqrt()
+}
+
+fn finite_or_inf(r: Result<[f64; 6], TrimError>) -> Result<[f64; 6], TrimError> {
+    r.map(|r| {
+        if r.iter().all(|v| v.is_finite()) {
+            r
+        } else {
+            [f64::INFINITY; 6]
+        }
+    })
+}
+
+/// Newton from one start; returns the last point, its residuals and the iterations.
+fn newton(
+    ac: &Aircraft,
+    spec: &TrimSpec,
+    mut z: [f64; 6],
+) -> Result<([f64; 6], [f64; 6], usize), TrimError> {
+    let mut r = finite_or_inf(residuals(ac, spec, &z))?;
+    for it in 0..spec.max_iterations {
+        if r.iter().all(|v| v.abs() < spec.tolerance) {
+            return Ok((z, r, it));
+        }
+        let mut jac = nalgebra::Matrix6::<f64>::zeros();
+        for j in 0..6 {
+            let h = 1e-6 * z[j].abs().max(1.0) * if j == 0 { 1.0 } else { 0.1 };
+            let mut zp = z;
+            let mut zm = z;
+            zp[j] += h;
+            zm[j] -= h;
+            let rp = residuals(ac, spec, &zp)?;
+            let rm = residuals(ac, spec, &zm)?;
+            for i in 0..6 {
+                jac[(i, j)] = (rp[i] - rm[i]) / (2.0 * h);
+            }
+        }
+        let rv = nalgebra::Vector6::from_column_slice(&r);
+        let dz = match jac.lu().solve(&rv) {
+            Some(d) if d.iter().all(|v| v.is_finite()) => d,
+            _ => jac
+                .svd(true, true)
+                .solve(&rv, 1e-14)
+                .map_err(|e| TrimError::Model(e.to_string()))?,
+        };
+        let n0 = norm(&r);
+        let mut lambda = 1.0;
+        loop {
+            let zn: [f64; 6] = std::array::from_fn(|k| z[k] - lambda * dz[k]);
+            let rn = finite_or_inf(residuals(ac, spec, &zn))?;
+            if norm(&rn) < n0 || lambda < 1e-3 {
+                z = zn;
+                r = rn;
+                break;
+            }
+            lambda *= 0.5;
+        }
+    }
+    Ok((z, r, spec.max_iterations))
+}
+
+/// Trims the aircraft (see the module docs).
+pub fn trim(ac: &Aircraft, spec: &TrimSpec) -> Result<TrimResult, TrimError> {
+    if ac.engine.is_none() {
+        return Err(TrimError::NoEngine);
+    }
+    if !(spec.airspeed_m_s.is_finite() && spec.airspeed_m_s > 0.0) {
+        return Err(TrimError::BadSpec(format!(
+            "airspeed must be > 0, got {}",
+            spec.airspeed_m_s
+        )));
+    }
+    let starts: Vec<[f64; 6]> = match spec.guess {
+        Some(g) => vec![g.to_array()],
+        None => [0.05, 0.2, 0.4, 0.6, 0.8]
+            .iter()
+            .map(|&a| [0.3, 0.0, 0.0, 0.0, a, 0.0])
+            .collect(),
+    };
+    let mut best: Option<([f64; 6], [f64; 6], usize)> = None;
+    for z0 in starts {
+        let (z, r, it) = newton(ac, spec, z0)?;
+        if r.iter().all(|v| v.abs() < spec.tolerance) {
+            let f = flight_state(ac, spec, &z);
+            return Ok(TrimResult {
+                state: f,
+                controls: controls(&z),
+                power_pct: Engine::commanded_power(z[0]),
+                residuals: r,
+                iterations: it,
+            });
+        }
+        if best.as_ref().is_none_or(|b| norm(&r) < norm(&b.1)) {
+            best = Some((z, r, it));
+        }
+    }
+    let (z, r, it) = best.unwrap_or(([0.0; 6], [f64::INFINITY; 6], 0));
+    let (k, v) = r
+        .iter()
+        .enumerate()
+        .fold((0, 0.0f64), |(bk, bv), (k, &v)| if v.abs() > bv.abs() || v.is_nan() { (k, v) } else { (bk, bv) });
+    Err(TrimError::NotConverged {
+        residual: RESIDUALS[k],
+        value: v,
+        tolerance: spec.tolerance,
+        iterations: it,
+        throttle: z[0],
+        elevator_rad: z[1],
+        alpha_rad: z[4],
+    })
+}
