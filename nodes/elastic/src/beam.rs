@@ -473,8 +473,8 @@ impl BeamModel {
         let mf = DMatrix::from_fn(nf, nf, |i, j| asm.m[(free[i], free[j])]);
         let (lam, vecs) = generalized_eigen(&kf, &mf)?;
         if rigid > 0 {
-            let scale = lam[nf - 1].abs().max(1.0);
-            if lam[rigid - 1].abs() > 1e-8 * scale || lam[rigid] < 1e-8 * scale {
+            // Rigid modes are zero up to round-off: far below the first elastic one.
+            if !(lam[rigid] > 0.0 && lam[rigid - 1].abs() < 1e-6 * lam[rigid]) {
                 return Err(format!(
                     "expected {rigid} rigid-body modes of the {set:?} set, found eigenvalues {:?}",
                     &lam[..=rigid]

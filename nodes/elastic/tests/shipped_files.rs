@@ -21,3 +21,10 @@ fn typical_section_file_is_current() {
     let d = typical_section_modes(&TypicalSection::hodges_pierce()).unwrap();
     check_or_write(&configs().join("modal/typical_section.toml"), &d);
 }
+
+#[test]
+fn goland_modal_file_is_current() {
+    let b = BeamModel::load(&configs().join("beams/goland_wing.toml")).unwrap();
+    let d = b.modes(BeamSet::Symmetric).unwrap();
+    check_or_write(&configs().join("modal/goland_wing.toml"), &d);
+}
