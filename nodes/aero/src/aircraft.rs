@@ -63,7 +63,12 @@ impl Aircraft {
     pub fn load_dir(dir: &Path, options: ModelOptions) -> Result<Self, ConfigError> {
         let e = dir.join("engine.toml");
         let e = e.exists().then_some(e);
-        Self::load(&dir.join("mass.toml"), &dir.join("aero.toml"), e.as_deref(), options)
+        Self::load(
+            &dir.join("mass.toml"),
+            &dir.join("aero.toml"),
+            e.as_deref(),
+            options,
+        )
     }
 
     /// Moves the c.g. (datum, body axes, m); the inertia is kept (as the book does).

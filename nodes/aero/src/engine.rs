@@ -74,13 +74,23 @@ impl Engine {
         let mut t = load_tables(&f.tables, &f.breakpoints, path)?;
         let mut take = |n: &str| {
             let tab = t.remove(n).ok_or_else(|| {
-                ConfigError::new(path, format!("tables.{n}"), "missing (the stevens_f16 engine needs THRUST_IDLE, THRUST_MIL, THRUST_MAX)")
+                ConfigError::new(
+                    path,
+                    format!("tables.{n}"),
+                    "missing (the stevens_f16 engine needs THRUST_IDLE, THRUST_MIL, THRUST_MAX)",
+                )
             })?;
-            if let Some(v) = tab.vars().find(|v| !matches!(v, Var::Mach | Var::AltitudeFt | Var::AltitudeM)) {
+            if let Some(v) = tab
+                .vars()
+                .find(|v| !matches!(v, Var::Mach | Var::AltitudeFt | Var::AltitudeM))
+            {
                 return Err(ConfigError::new(
                     path,
                     format!("tables.{n}.axes"),
-                    format!("thrust tables take mach and altitude_ft/altitude_m, not '{}'", v.name()),
+                    format!(
+                        "thrust tables take mach and altitude_ft/altitude_m, not '{}'",
+                        v.name()
+                    ),
                 ));
             }
             Ok(tab)

@@ -106,14 +106,24 @@ impl AeroModel {
             Units::UsCustomary => FT_TO_M,
         };
         let r = &f.reference;
-        for (n, v) in [("wing_area", r.wing_area), ("span", r.span), ("chord", r.chord)] {
+        for (n, v) in [
+            ("wing_area", r.wing_area),
+            ("span", r.span),
+            ("chord", r.chord),
+        ] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(err(format!("reference.{n}"), format!("must be > 0, got {v}")));
+                return Err(err(
+                    format!("reference.{n}"),
+                    format!("must be > 0, got {v}"),
+                ));
             }
         }
         let deg_per_rad = f.deg_per_rad.unwrap_or(180.0 / std::f64::consts::PI);
         if !(deg_per_rad.is_finite() && (deg_per_rad - 57.2958).abs() < 0.01) {
-            return Err(err("deg_per_rad".into(), format!("expected about 57.2958, got {deg_per_rad}")));
+            return Err(err(
+                "deg_per_rad".into(),
+                format!("expected about 57.2958, got {deg_per_rad}"),
+            ));
         }
         let by_name = load_tables(&f.tables, &f.breakpoints, path)?;
         let names: Vec<String> = by_name.keys().cloned().collect();
@@ -161,7 +171,10 @@ impl AeroModel {
                     let var = Var::from_name(v).ok_or_else(|| {
                         err(
                             format!("{field}.vars"),
-                            format!("unknown variable '{v}' (known: {})", Var::names().join(", ")),
+                            format!(
+                                "unknown variable '{v}' (known: {})",
+                                Var::names().join(", ")
+                            ),
                         )
                     })?;
                     if var == Var::AlphaDotHat {
@@ -295,7 +308,11 @@ impl AeroModel {
         let qs = qbar * self.s_m2;
         let dims = |c: &[f64; 6]| -> ([f64; 3], [f64; 3]) {
             let f = [qs * c[0], qs * c[1], qs * c[2]];
-            let m_ref = [qs * self.b_m * c[3], qs * self.c_m * c[4], qs * self.b_m * c[5]];
+            let m_ref = [
+                qs * self.b_m * c[3],
+                qs * self.c_m * c[4],
+                qs * self.b_m * c[5],
+            ];
             // Transfer from the moment reference to the c.g.: M_cg = M_ref + r x F.
             let r: [f64; 3] = std::array::from_fn(|i| self.ref_m[i] - self.cg_m[i]);
             let m = [

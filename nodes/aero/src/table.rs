@@ -117,12 +117,12 @@ impl Table {
         for corner in 0..(1usize << d) {
             let mut wt = 1.0;
             let mut off = base;
-            for k in 0..d {
+            for (k, (&wk, &sk)) in w.iter().zip(self.strides.iter()).enumerate() {
                 if corner >> k & 1 == 1 {
-                    wt *= w[k];
-                    off += self.strides[k];
+                    wt *= wk;
+                    off += sk;
                 } else {
-                    wt *= 1.0 - w[k];
+                    wt *= 1.0 - wk;
                 }
             }
             sum += wt * self.values[off];
@@ -141,7 +141,10 @@ impl Table {
         let err = |f: &str, m: String| ConfigError::new(path, field(f), m);
         let d = c.axes.len();
         if d == 0 || d > MAX_DIMS {
-            return Err(err("axes", format!("a table has 1 to {MAX_DIMS} axes, got {d}")));
+            return Err(err(
+                "axes",
+                format!("a table has 1 to {MAX_DIMS} axes, got {d}"),
+            ));
         }
         let extraps = match &c.extrapolate {
             ExtrapolationSpec::One(e) => vec![*e; d],
@@ -155,15 +158,17 @@ impl Table {
         };
         let mut axes = Vec::with_capacity(d);
         for (k, vname) in c.axes.iter().enumerate() {
-            let var = Var::from_name(vname).filter(|v| v.is_table_argument()).ok_or_else(|| {
-                err(
-                    "axes",
-                    format!(
-                        "unknown variable '{vname}' (table arguments: {})",
-                        Var::table_argument_names().join(", ")
-                    ),
-                )
-            })?;
+            let var = Var::from_name(vname)
+                .filter(|v| v.is_table_argument())
+                .ok_or_else(|| {
+                    err(
+                        "axes",
+                        format!(
+                            "unknown variable '{vname}' (table arguments: {})",
+                            Var::table_argument_names().join(", ")
+                        ),
+                    )
+                })?;
             let bp = match &c.breakpoints {
                 Some(b) => b.get(k).cloned().ok_or_else(|| {
                     err("breakpoints", format!("no breakpoints for axis {k} ('{vname}')"))
@@ -177,14 +182,22 @@ impl Table {
                 })?,
             };
             if bp.len() < 2 {
-                return Err(err("axes", format!("axis '{vname}' needs at least 2 breakpoints, has {}", bp.len())));
+                return Err(err(
+                    "axes",
+                    format!(
+                        "axis '{vname}' needs at least 2 breakpoints, has {}",
+                        bp.len()
+                    ),
+                ));
             }
-            if let Some(i) = (1..bp.len()).find(|&i| !(bp[i] > bp[i - 1]) || !bp[i].is_finite()) {
+            if let Some(i) =
+                (0..bp.len()).find(|&i| !bp[i].is_finite() || (i > 0 && bp[i] <= bp[i - 1]))
+            {
                 return Err(err(
                     "breakpoints",
                     format!(
-                        "breakpoints of axis '{vname}' must be finite and strictly increasing: {} then {} (at {i})",
-                        bp[i - 1], bp[i]
+                        "breakpoints of axis '{vname}' must be finite and strictly increasing: {:?} at index {i}",
+                        &bp[i.saturating_sub(1)..=i]
                     ),
                 ));
             }
@@ -213,7 +226,12 @@ impl Table {
         if values.len() != total {
             return Err(err(
                 "values",
-                format!("{} values, expected {} (breakpoint counts {:?})", values.len(), total, counts),
+                format!(
+                    "{} values, expected {} (breakpoint counts {:?})",
+                    values.len(),
+                    total,
+                    counts
+                ),
             ));
         }
         let mut strides = vec![1usize; d];
@@ -279,6 +297,7 @@ pub fn load_tables(
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::panic)]
 mod tests {
     use super::*;
 
@@ -343,7 +362,11 @@ mod tests {
     fn bad_tables_name_the_file_and_field() {
         let e = table("[t]\naxes = [\"alpha_deg\", \"beta_deg\"]\nbreakpoints = [[0.0, 1.0], [0.0, 2.0, 3.0]]\nextrapolate = \"linear\"\nvalues = [[1.0, 2.0, 3.0], [1.0, 2.0]]\n").unwrap_err();
         assert_eq!(e.field, "tables.t.values");
-        assert!(e.to_string().starts_with("t.toml: tables.t.values: wrong value count"), "{e}");
+        assert!(
+            e.to_string()
+                .starts_with("t.toml: tables.t.values: wrong value count"),
+            "{e}"
+        );
         let e = table("[t]\naxes = [\"alpha_deg\"]\nbreakpoints = [[0.0, 2.0, 1.0]]\nextrapolate = \"linear\"\nvalues = [1.0, 2.0, 3.0]\n").unwrap_err();
         assert_eq!(e.field, "tables.t.breakpoints");
         assert!(e.message.contains("strictly increasing"));

@@ -26,9 +26,13 @@ use rigid::{state_from_flight, FlightState};
 pub enum TrimKind {
     Level,
     /// Coordinated level turn at this turn rate (psi-dot), rad/s.
-    Turn { turn_rate_rad_s: f64 },
+    Turn {
+        turn_rate_rad_s: f64,
+    },
     /// Pull-up at this pitch rate (q = theta-dot), rad/s.
-    PullUp { pitch_rate_rad_s: f64 },
+    PullUp {
+        pitch_rate_rad_s: f64,
+    },
 }
 
 /// The unknowns, for a starting guess and the result.
@@ -288,10 +292,13 @@ pub fn trim(ac: &Aircraft, spec: &TrimSpec) -> Result<TrimResult, TrimError> {
         }
     }
     let (z, r, it) = best.unwrap_or(([0.0; 6], [f64::INFINITY; 6], 0));
-    let (k, v) = r
-        .iter()
-        .enumerate()
-        .fold((0, 0.0f64), |(bk, bv), (k, &v)| if v.abs() > bv.abs() || v.is_nan() { (k, v) } else { (bk, bv) });
+    let (k, v) = r.iter().enumerate().fold((0, 0.0f64), |(bk, bv), (k, &v)| {
+        if v.abs() > bv.abs() || v.is_nan() {
+            (k, v)
+        } else {
+            (bk, bv)
+        }
+    });
     Err(TrimError::NotConverged {
         residual: RESIDUALS[k],
         value: v,

@@ -1,5 +1,6 @@
 //! The F-16 model against the Stevens & Lewis textbook numbers in
 //! /work/shared/reference/f16/ (check_xdot.toml, trim_table.toml).
+#![allow(clippy::unwrap_used, clippy::panic)]
 
 use aero::trim::{trim, TrimKind, TrimSpec};
 use aero::{Aircraft, ModelOptions};
@@ -29,7 +30,9 @@ fn book(xcg: f64) -> Aircraft {
 #[test]
 fn check_case_matches_the_printed_derivatives() {
     let ac = book(0.4);
-    let state = [500.0, 0.5, -0.2, -1.0, 1.0, -1.0, 0.7, -0.8, 0.9, 1000.0, 900.0, 10000.0, 90.0];
+    let state = [
+        500.0, 0.5, -0.2, -1.0, 1.0, -1.0, 0.7, -0.8, 0.9, 1000.0, 900.0, 10000.0, 90.0,
+    ];
     let controls = [0.9, 20.0, -15.0, -20.0];
     let printed = [
         -75.23724, -0.8813491, -0.4759990, 2.505734, 0.3250820, 2.145926, 12.62679, 0.9649671,
@@ -40,7 +43,12 @@ fn check_case_matches_the_printed_derivatives() {
     for i in 0..13 {
         let rel = ((xd[i] - printed[i]) / printed[i]).abs();
         worst = worst.max(rel);
-        assert!(rel < 1e-6, "component {i}: {} vs printed {} (rel {rel:e})", xd[i], printed[i]);
+        assert!(
+            rel < 1e-6,
+            "component {i}: {} vs printed {} (rel {rel:e})",
+            xd[i],
+            printed[i]
+        );
     }
     eprintln!("check case: worst relative difference {worst:e}");
 }
@@ -80,7 +88,11 @@ fn level_trims_match_table_3_6_2() {
         let v: f64 = vt.parse().unwrap();
         let t = trim(&ac, &TrimSpec::new(TrimKind::Level, v * FT, 0.0))
             .unwrap_or_else(|e| panic!("{vt} ft/s: {e}"));
-        let got = [t.controls.throttle, t.state.alpha_rad * d, t.controls.elevator_rad * d];
+        let got = [
+            t.controls.throttle,
+            t.state.alpha_rad * d,
+            t.controls.elevator_rad * d,
+        ];
         for (k, p) in [thr, alpha, el].iter().enumerate() {
             let want: f64 = p.parse().unwrap();
             assert!(
@@ -103,7 +115,11 @@ fn level_trims_at_900_and_1000_match_the_recomputation() {
         (1000.0, 0.55779045, -0.5051357, -1.0635963),
     ] {
         let t = trim(&ac, &TrimSpec::new(TrimKind::Level, v * FT, 0.0)).unwrap();
-        let got = [t.controls.throttle, t.state.alpha_rad * d, t.controls.elevator_rad * d];
+        let got = [
+            t.controls.throttle,
+            t.state.alpha_rad * d,
+            t.controls.elevator_rad * d,
+        ];
         for (g, w) in got.iter().zip([thr, alpha, el]) {
             assert!(((g - w) / w).abs() < 1e-4, "{v}: {g} vs {w}");
         }
@@ -114,7 +130,10 @@ fn check(name: &str, got: f64, printed: &str, units: f64) {
     let want: f64 = printed.parse().unwrap();
     // Digits as printed: half a unit of the last one, times `units` half-units.
     let tol = units * half_unit_sig(printed);
-    assert!((got - want).abs() <= tol, "{name}: {got} vs printed {printed} (tolerance {tol:e})");
+    assert!(
+        (got - want).abs() <= tol,
+        "{name}: {got} vs printed {printed} (tolerance {tol:e})"
+    );
 }
 
 /// Half a unit of the last digit of a number printed like "0.03691" or "-6.256" or
@@ -158,8 +177,17 @@ fn trims_at_502_ft_s_match_table_3_6_3() {
 fn turn_and_pull_up_match_table_3_6_3() {
     let d = 180.0 / std::f64::consts::PI;
     let ac = book(0.30);
-    let t = trim(&ac, &TrimSpec::new(TrimKind::Turn { turn_rate_rad_s: 0.3 }, 502.0 * FT, 0.0))
-        .unwrap();
+    let t = trim(
+        &ac,
+        &TrimSpec::new(
+            TrimKind::Turn {
+                turn_rate_rad_s: 0.3,
+            },
+            502.0 * FT,
+            0.0,
+        ),
+    )
+    .unwrap();
     let s = &t.state;
     check("alpha", s.alpha_rad, "0.2485", 4.0);
     check("beta", s.beta_rad, "0.00048", 4.0);
@@ -173,8 +201,17 @@ fn turn_and_pull_up_match_table_3_6_3() {
     check("aileron", t.controls.aileron_rad * d, "0.09891", 4.0);
     check("rudder", t.controls.rudder_rad * d, "-0.4218", 4.0);
 
-    let t = trim(&ac, &TrimSpec::new(TrimKind::PullUp { pitch_rate_rad_s: 0.3 }, 502.0 * FT, 0.0))
-        .unwrap();
+    let t = trim(
+        &ac,
+        &TrimSpec::new(
+            TrimKind::PullUp {
+                pitch_rate_rad_s: 0.3,
+            },
+            502.0 * FT,
+            0.0,
+        ),
+    )
+    .unwrap();
     check("alpha", t.state.alpha_rad, "0.3006", 4.0);
     check("beta", t.state.beta_rad, "4.1e-05", 4.0);
     check("throttle", t.controls.throttle, "1.023", 4.0);
@@ -190,8 +227,17 @@ fn turn_and_pull_up_match_table_3_6_3() {
 fn turn_at_xcg_035_matches_the_recomputation() {
     let d = 180.0 / std::f64::consts::PI;
     let ac = book(0.35);
-    let t = trim(&ac, &TrimSpec::new(TrimKind::Turn { turn_rate_rad_s: 0.3 }, 502.0 * FT, 0.0))
-        .unwrap();
+    let t = trim(
+        &ac,
+        &TrimSpec::new(
+            TrimKind::Turn {
+                turn_rate_rad_s: 0.3,
+            },
+            502.0 * FT,
+            0.0,
+        ),
+    )
+    .unwrap();
     for (name, got, want) in [
         ("alpha", t.state.alpha_rad, 0.2392628),
         ("beta", t.state.beta_rad, 0.00050626883),
@@ -201,6 +247,9 @@ fn turn_at_xcg_035_matches_the_recomputation() {
         ("aileron", t.controls.aileron_rad * d, 0.095526552),
         ("rudder", t.controls.rudder_rad * d, -0.41179818),
     ] {
-        assert!(((got - want) / want).abs() < 1e-4, "{name}: {got} vs {want}");
+        assert!(
+            ((got - want) / want).abs() < 1e-4,
+            "{name}: {got} vs {want}"
+        );
     }
 }

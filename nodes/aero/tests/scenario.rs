@@ -1,4 +1,5 @@
 //! configs/scenarios/f16_level.toml runs in-process from its trim and stays level.
+#![allow(clippy::unwrap_used, clippy::panic)]
 
 use aero::trim::{trim, TrimKind, TrimSpec};
 use aero::{Aircraft, ModelOptions};
@@ -18,7 +19,14 @@ struct Keep {
 }
 
 impl Sink for Keep {
-    fn message(&mut self, node: usize, port: usize, _: u64, stage: u8, p: &Payload) -> Result<(), String> {
+    fn message(
+        &mut self,
+        node: usize,
+        port: usize,
+        _: u64,
+        stage: u8,
+        p: &Payload,
+    ) -> Result<(), String> {
         if node == self.rigid && stage == 1 {
             match (port, p) {
                 (0, Payload::RigidBodyState(s)) => self.states.push(*s),
@@ -50,15 +58,38 @@ fn f16_level_stays_level() {
     let path = root().join("configs/scenarios/f16_level.toml");
     let s = Scenario::load(&path, &[rigid::DISCIPLINE, aero::DISCIPLINE]).unwrap();
 
-    let ac = Aircraft::load_dir(&root().join("configs/aircraft/f16"), ModelOptions::default()).unwrap();
+    let ac = Aircraft::load_dir(
+        &root().join("configs/aircraft/f16"),
+        ModelOptions::default(),
+    )
+    .unwrap();
     let t = trim(&ac, &TrimSpec::new(TrimKind::Level, 150.0, 3000.0)).unwrap();
     let close = |a: f64, b: f64| ((a - b) / b).abs() < 1e-9;
-    assert!(close(param(&s, "rigid", &["initial", "alpha_rad"]), t.state.alpha_rad));
-    assert!(close(param(&s, "controls", &["elevator_rad"]), t.controls.elevator_rad));
-    assert!(close(param(&s, "controls", &["throttle"]), t.controls.throttle));
-    assert!(close(param(&s, "engine", &["initial_power_pct"]), t.power_pct));
+    assert!(close(
+        param(&s, "rigid", &["initial", "alpha_rad"]),
+        t.state.alpha_rad
+    ));
+    assert!(close(
+        param(&s, "controls", &["elevator_rad"]),
+        t.controls.elevator_rad
+    ));
+    assert!(close(
+        param(&s, "controls", &["throttle"]),
+        t.controls.throttle
+    ));
+    assert!(close(
+        param(&s, "engine", &["initial_power_pct"]),
+        t.power_pct
+    ));
 
-    let mut keep = Keep { rigid: s.nodes.iter().position(|n| n.config.name == "rigid").unwrap(), ..Default::default() };
+    let mut keep = Keep {
+        rigid: s
+            .nodes
+            .iter()
+            .position(|n| n.config.name == "rigid")
+            .unwrap(),
+        ..Default::default()
+    };
     InProcess::new(&s).unwrap().run(&mut keep).unwrap();
     assert_eq!(keep.states.len(), 2001);
     let first = keep.states[0];
@@ -71,8 +102,16 @@ fn f16_level_stays_level() {
     }
     let g_ratio = first.gravity_m_s2 / rigid::G_STANDARD_M_S2;
     for a in &keep.accels {
-        assert!((a.n_z - g_ratio * first.theta_rad.cos()).abs() < 1e-6, "n_z {}", a.n_z);
-        assert!((a.n_x - g_ratio * first.theta_rad.sin()).abs() < 1e-6, "n_x {}", a.n_x);
+        assert!(
+            (a.n_z - g_ratio * first.theta_rad.cos()).abs() < 1e-6,
+            "n_z {}",
+            a.n_z
+        );
+        assert!(
+            (a.n_x - g_ratio * first.theta_rad.sin()).abs() < 1e-6,
+            "n_x {}",
+            a.n_x
+        );
         assert_eq!(a.location_names, vec!["pilot".to_owned()]);
         assert!((a.n_z_at[0] - a.n_z).abs() < 1e-6);
     }

@@ -113,7 +113,10 @@ pub fn us76_geopotential(h_m: f64) -> Air {
         let p_top = layer_pressure(p_base, tb, lb, TOP_M - hb, k);
         (t_top, p_top * (-k * (h_m - TOP_M) / t_top).exp())
     } else {
-        (tb + lb * (h - hb), layer_pressure(p_base, tb, lb, h - hb, k))
+        (
+            tb + lb * (h - hb),
+            layer_pressure(p_base, tb, lb, h - hb, k),
+        )
     };
     Air {
         temperature_k: t,
@@ -150,6 +153,7 @@ pub fn stevens_adc(h_m: f64) -> Air {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::panic)]
 mod tests {
     use super::*;
 
@@ -174,8 +178,16 @@ mod tests {
         ];
         for (h, t, p, rho, rho_abs) in rows {
             let a = us76_geopotential(h);
-            assert!((a.temperature_k - t).abs() < 0.005, "T at {h}: {}", a.temperature_k);
-            assert!(rel(a.pressure_pa, p) < 1e-5, "p at {h}: {} vs {p}", a.pressure_pa);
+            assert!(
+                (a.temperature_k - t).abs() < 0.005,
+                "T at {h}: {}",
+                a.temperature_k
+            );
+            assert!(
+                rel(a.pressure_pa, p) < 1e-5,
+                "p at {h}: {} vs {p}",
+                a.pressure_pa
+            );
             assert!(
                 (a.density_kg_m3 - rho).abs() <= rho_abs,
                 "rho at {h}: {} vs {rho}",
@@ -193,7 +205,11 @@ mod tests {
         let a = us76(20_000.0);
         assert!((a.temperature_k - 216.650).abs() < 1e-3);
         assert!((a.pressure_pa - 5529.3).abs() < 0.1, "{}", a.pressure_pa);
-        assert!((a.density_kg_m3 - 0.088910).abs() < 1e-6, "{}", a.density_kg_m3);
+        assert!(
+            (a.density_kg_m3 - 0.088910).abs() < 1e-6,
+            "{}",
+            a.density_kg_m3
+        );
     }
 
     /// check_xdot.toml notes: at 10000 ft the model atmosphere gives density

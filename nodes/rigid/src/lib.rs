@@ -157,7 +157,9 @@ pub struct MassProperties {
 pub enum MassError {
     #[error("mass must be finite and > 0, got {0}")]
     Mass(f64),
-    #[error("the inertia tensor is not symmetric positive definite (eigenvalues must be > 0; {0})")]
+    #[error(
+        "the inertia tensor is not symmetric positive definite (eigenvalues must be > 0; {0})"
+    )]
     Inertia(String),
 }
 
@@ -173,7 +175,9 @@ impl MassProperties {
         }
         let m = nalgebra::Matrix3::from_fn(|i, j| inertia_kg_m2[i][j]);
         if m.iter().any(|v| !v.is_finite()) || (m - m.transpose()).abs().max() > 0.0 {
-            return Err(MassError::Inertia("it has non-finite or asymmetric entries".into()));
+            return Err(MassError::Inertia(
+                "it has non-finite or asymmetric entries".into(),
+            ));
         }
         if m.cholesky().is_none() {
             return Err(MassError::Inertia(format!(
@@ -514,7 +518,8 @@ impl RigidBody {
                 let m = nalgebra::Matrix3::from_fn(|r, c| i[r][c]);
                 // Checked positive definite in MassProperties::new.
                 let inv = m.try_inverse().unwrap_or_else(nalgebra::Matrix3::identity);
-                let a: [[f64; 3]; 3] = std::array::from_fn(|r| std::array::from_fn(|c| inv[(r, c)]));
+                let a: [[f64; 3]; 3] =
+                    std::array::from_fn(|r| std::array::from_fn(|c| inv[(r, c)]));
                 let g = |w: [f64; 3]| -> [f64; 3] {
                     let h = mat_vec(i, w);
                     let t = mat_vec(&a, cross(w, h));
@@ -528,7 +533,8 @@ impl RigidBody {
                     [0, 1, 2].map(|r| s[r] - sq[j][r] - sq[k][r])
                 };
                 let (pq, pr, qr) = (mixed(0, 1), mixed(0, 2), mixed(1, 2));
-                let quad = std::array::from_fn(|r| [sq[0][r], sq[1][r], sq[2][r], pq[r], pr[r], qr[r]]);
+                let quad =
+                    std::array::from_fn(|r| [sq[0][r], sq[1][r], sq[2][r], pq[r], pr[r], qr[r]]);
                 (a, quad)
             }
         };
@@ -578,8 +584,7 @@ impl RigidBody {
         let gb = [c[0][2] * g, c[1][2] * g, c[2][2] * g];
         let wxv = cross(w, v);
         let f0 = loads.force_n;
-        let mut vd: [f64; 3] =
-            std::array::from_fn(|k| f0[k] * self.inv_mass + gb[k] - wxv[k]);
+        let mut vd: [f64; 3] = std::array::from_fn(|k| f0[k] * self.inv_mass + gb[k] - wxv[k]);
         // Air-relative velocity and its rate (wind constant in NED: d/dt(C w) = -w x (C w)).
         let wb = loads.wind_body_m_s;
         let (ua, wa) = (v[0] - wb[0], v[2] - wb[2]);
@@ -602,8 +607,7 @@ impl RigidBody {
             }
         }
         let m1 = loads.moment_per_alpha_dot_n_m_s;
-        let m: [f64; 3] =
-            std::array::from_fn(|k| loads.moment_n_m[k] + m1[k] * alpha_dot_air);
+        let m: [f64; 3] = std::array::from_fn(|k| loads.moment_n_m[k] + m1[k] * alpha_dot_air);
         let wd = self.omega_dot(w, m, loads.h_engine_kg_m2_s);
         let (p, qr, r) = (w[0], w[1], w[2]);
         let qd = [
@@ -632,9 +636,7 @@ impl RigidBody {
         } else {
             (0.0, 0.0, 0.0)
         };
-        let sf: [f64; 3] = std::array::from_fn(|k| {
-            (f0[k] + f1[k] * alpha_dot_air) * self.inv_mass
-        });
+        let sf: [f64; 3] = std::array::from_fn(|k| (f0[k] + f1[k] * alpha_dot_air) * self.inv_mass);
         Ok(Derivatives {
             dx: [
                 vd[0], vd[1], vd[2], wd[0], wd[1], wd[2], qd[0], qd[1], qd[2], qd[3], ned_dot[0],
@@ -742,7 +744,14 @@ impl RigidModule {
         if let Some(cg) = p.cg_m {
             mp.cg_m = cg;
         }
-        Self::new(&mp, p.gravity, p.inverse_mass_per_kg, &p.initial, p.engine, &p.locations)
+        Self::new(
+            &mp,
+            p.gravity,
+            p.inverse_mass_per_kg,
+            &p.initial,
+            p.engine,
+            &p.locations,
+        )
     }
 
     pub fn new(
@@ -755,7 +764,9 @@ impl RigidModule {
     ) -> Result<Self, ModuleError> {
         let x0 = state_from_flight(initial);
         if x0.iter().any(|v| !v.is_finite()) {
-            return Err(ModuleError::new("params.initial: every value must be finite"));
+            return Err(ModuleError::new(
+                "params.initial: every value must be finite",
+            ));
         }
         if let Some(im) = inverse_mass_per_kg {
             if !(im.is_finite() && im > 0.0) {
@@ -805,8 +816,8 @@ impl RigidModule {
 
 /// State names of the rigid body, with units.
 pub const STATE_NAMES: [&str; N_STATES] = [
-    "u_m_s", "v_m_s", "w_m_s", "p_rad_s", "q_rad_s", "r_rad_s", "q0", "q1", "q2", "q3",
-    "north_m", "east_m", "down_m",
+    "u_m_s", "v_m_s", "w_m_s", "p_rad_s", "q_rad_s", "r_rad_s", "q0", "q1", "q2", "q3", "north_m",
+    "east_m", "down_m",
 ];
 
 impl Module for RigidModule {
@@ -898,4 +909,5 @@ impl Module for RigidModule {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::panic)]
 mod tests;

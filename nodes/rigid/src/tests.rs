@@ -57,7 +57,11 @@ fn torque_free_asymmetric_body_conserves_momentum_and_energy() {
     let (h1, t1) = inv(&x);
     let dh = ((h1[0] - h0[0]).powi(2) + (h1[1] - h0[1]).powi(2) + (h1[2] - h0[2]).powi(2)).sqrt();
     assert!(dh / hn < 1e-9, "angular momentum drift {:e}", dh / hn);
-    assert!(((t1 - t0) / t0).abs() < 1e-9, "energy drift {:e}", (t1 - t0) / t0);
+    assert!(
+        ((t1 - t0) / t0).abs() < 1e-9,
+        "energy drift {:e}",
+        (t1 - t0) / t0
+    );
     // The body did tumble (the test is not trivially satisfied by a body at rest).
     let dw = (0..3).map(|k| (x[3 + k] - w0[k]).abs()).fold(0.0, f64::max);
     assert!(dw > 0.1, "rates barely changed: {dw}");
@@ -76,10 +80,19 @@ fn products_of_inertia_matter() {
             }
         }
     }
-    let x = state_from_flight(&FlightState { p_rad_s: 0.4, q_rad_s: 1.1, r_rad_s: -0.7, ..Default::default() });
+    let x = state_from_flight(&FlightState {
+        p_rad_s: 0.4,
+        q_rad_s: 1.1,
+        r_rad_s: -0.7,
+        ..Default::default()
+    });
     let g = Gravity::Constant { g_m_s2: 0.0 };
-    let a = RigidBody::new(&mp, g, None).derivatives(&x, &Loads::default()).unwrap();
-    let b = RigidBody::new(&diag, g, None).derivatives(&x, &Loads::default()).unwrap();
+    let a = RigidBody::new(&mp, g, None)
+        .derivatives(&x, &Loads::default())
+        .unwrap();
+    let b = RigidBody::new(&diag, g, None)
+        .derivatives(&x, &Loads::default())
+        .unwrap();
     assert!((a.omega_dot_rad_s2[0] - b.omega_dot_rad_s2[0]).abs() > 1e-3);
 }
 
@@ -92,9 +105,19 @@ fn products_of_inertia_matter() {
 fn free_fall_matches_inverse_square_solution() {
     let (mp, _) = asymmetric_body();
     let (g0, re) = (9.80665, 6_371_008.8);
-    let body = RigidBody::new(&mp, Gravity::InverseSquare { g0_m_s2: g0, radius_m: re }, None);
+    let body = RigidBody::new(
+        &mp,
+        Gravity::InverseSquare {
+            g0_m_s2: g0,
+            radius_m: re,
+        },
+        None,
+    );
     let h0 = 10_000.0;
-    let mut x = state_from_flight(&FlightState { h_m: h0, ..Default::default() });
+    let mut x = state_from_flight(&FlightState {
+        h_m: h0,
+        ..Default::default()
+    });
     integrate(&body, &mut x, &Loads::default(), 0.01, 3000);
     let mu = g0 * re * re;
     let r0 = re + h0;
@@ -103,7 +126,11 @@ fn free_fall_matches_inverse_square_solution() {
     let t = (r0 * r0 * r0 / (2.0 * mu)).sqrt() * ((xr * (1.0 - xr)).sqrt() + xr.sqrt().acos());
     assert!(((t - 30.0) / 30.0).abs() < 1e-9, "t = {t}");
     let v_exact = (2.0 * mu * (1.0 / r - 1.0 / r0)).sqrt();
-    assert!(((x[2] - v_exact) / v_exact).abs() < 1e-9, "v {} vs {v_exact}", x[2]);
+    assert!(
+        ((x[2] - v_exact) / v_exact).abs() < 1e-9,
+        "v {} vs {v_exact}",
+        x[2]
+    );
     // Constant g would have fallen 0.5 g0 t^2: inverse-square falls measurably less.
     let fallen = h0 + x[12];
     assert!(0.5 * g0 * 900.0 - fallen > 5.0, "fallen {fallen}");
