@@ -369,7 +369,9 @@ impl Kind {
             }
             Kind::Integrator { k, min, max, .. } => {
                 let rate = k * u[0];
-                dx[0] = if (x[0] >= *max && rate > 0.0) || (x[0] <= *min && rate < 0.0) {
+                // Strictly beyond: a state that reaches the limit exactly at a stage keeps the
+                // RK4 step exact; `project` clamps what overshoots within the step.
+                dx[0] = if (x[0] > *max && rate > 0.0) || (x[0] < *min && rate < 0.0) {
                     0.0
                 } else {
                     rate

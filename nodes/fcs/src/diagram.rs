@@ -544,8 +544,24 @@ impl FcsModule {
     /// [`Kind::small_signal`]). The signal `from` is replaced by the input, so a loop
     /// through it is opened there; blocks that do not lie between the two contribute
     /// constants and drop out.
-    pub fn path_state_space(&self, from: &str, to: &str) -> Result<StateSpace, FcsError> {
+    ///
+    /// `op` gives operating values of signals by name, for the blocks that are linear
+    /// only about an operating point: a schedule's scheduling signals (its gain is then
+    /// `K(v0)`) and a product's inputs that are not on the path.
+    pub fn path_state_space(
+        &self,
+        from: &str,
+        to: &str,
+        op: &BTreeMap<String, f64>,
+    ) -> Result<StateSpace, FcsError> {
         let e = |m: String| FcsError::new(&self.file, "", "", m);
+        let mut op_slot = BTreeMap::new();
+        for (n, v) in op {
+            let s = self
+                .slot(n)
+                .ok_or_else(|| e(format!("operating point: no signal '{n}' in the diagram")))?;
+            op_slot.insert(s, *v);
+        }
         let fs = self
             .slot(from)
             .ok_or_else(|| e(format!("no signal '{from}' in the diagram")))?;
@@ -582,6 +598,9 @@ impl FcsModule {
                 Some(Linear::Continuous(ss)) => ss,
                 Some(Linear::Discrete { .. }) => {
                     return Err(FcsError::new(&bl.file, &bl.name, "", "the path contains a sampled (discrete) block; the frequency response covers continuous paths only"))
+                }
+                None if matches!(bl.kind, Kind::Schedule { .. } | Kind::Product { .. }) => {
+                    self.operating_form(b, &fwd, fs, &op_slot)?
                 }
                 None => bl.kind.small_signal().ok_or_else(|| {
                     FcsError::new(&bl.file, &bl.name, "", format!("block type '{}' has no linear form, and the path runs through it", bl.type_name))
@@ -639,15 +658,74 @@ impl FcsModule {
         })
     }
 
+    /// The linear form of a schedule or product about the operating point.
+    fn operating_form(
+        &self,
+        b: usize,
+        fwd: &[bool],
+        fs: usize,
+        op: &BTreeMap<usize, f64>,
+    ) -> Result<StateSpace, FcsError> {
+        let bl = &self.blocks[b];
+        let nb = self.blocks.len();
+        let on_path = |s: usize| s == fs || (s < nb && fwd[s]);
+        let value = |s: usize| -> Result<f64, FcsError> {
+            let name = self
+                .names
+                .iter()
+                .find(|(_, &v)| v == s)
+                .map(|(n, _)| n.clone())
+                .unwrap_or_default();
+            op.get(&s).copied().ok_or_else(|| {
+                FcsError::new(&bl.file, &bl.name, "", format!("the path runs through this {} block: give the operating value of signal '{name}'", bl.type_name))
+            })
+        };
+        let m = bl.inputs.len();
+        let mut d = DMatrix::zeros(1, m);
+        match &bl.kind {
+            Kind::Schedule { bp1, bp2, gains } => {
+                if bl.inputs[1..].iter().any(|&s| on_path(s)) {
+                    return Err(FcsError::new(&bl.file, &bl.name, "by", "the path runs through the scheduling variable itself; only the scheduled signal may be on the path"));
+                }
+                let v: Vec<f64> = bl.inputs[1..]
+                    .iter()
+                    .map(|&s| value(s))
+                    .collect::<Result<_, _>>()?;
+                d[(0, 0)] = if bp2.is_empty() {
+                    crate::table::interp1(bp1, gains, v[0])
+                } else {
+                    crate::table::interp2(bp1, bp2, gains, v[0], v[1])
+                };
+            }
+            Kind::Product { divide } => {
+                let path: Vec<usize> = (0..m).filter(|&j| on_path(bl.inputs[j])).collect();
+                if path.len() != 1 || divide[path[0]] {
+                    return Err(FcsError::new(&bl.file, &bl.name, "inputs", "a product is linearized only with one multiplied (not divided) input on the path"));
+                }
+                let mut g = 1.0;
+                for j in 0..m {
+                    if j != path[0] {
+                        let v = value(bl.inputs[j])?;
+                        g = if divide[j] { g / v } else { g * v };
+                    }
+                }
+                d[(0, path[0])] = g;
+            }
+            _ => {}
+        }
+        Ok(StateSpace::gain(d))
+    }
+
     /// The frequency response (complex gains) from signal `from` to signal `to` at each
     /// frequency in Hz; see [`FcsModule::path_state_space`].
     pub fn frequency_response(
         &self,
         from: &str,
         to: &str,
+        op: &BTreeMap<String, f64>,
         freqs_hz: &[f64],
     ) -> Result<Vec<Complex<f64>>, FcsError> {
-        let ss = self.path_state_space(from, to)?;
+        let ss = self.path_state_space(from, to, op)?;
         crate::linear::siso_response(&ss, freqs_hz)
             .into_iter()
             .zip(freqs_hz)
