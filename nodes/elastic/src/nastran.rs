@@ -252,8 +252,11 @@ pub fn read_f06_eigenvalues(file: &Path, text: &str) -> Result<Vec<EigenRow>, Co
         if tok.is_empty() || tok[0] == "MODE" || tok[0] == "NO." {
             continue;
         }
-        let Ok(mode) = tok[0].parse::<usize>() else {
-            // A page header or the next table ends this block.
+        let (Ok(mode), true) = (
+            tok[0].parse::<usize>(),
+            tok.len() > 1 && tok[1].parse::<usize>().is_ok(),
+        ) else {
+            // A page header ("1 TITLE ... PAGE n") or the next table ends this block.
             in_table = false;
             continue;
         };
@@ -332,9 +335,9 @@ pub fn read_grids(file: &Path, text: &str) -> Result<BTreeMap<u64, [f64; 3]>, Co
             }
         }
         let mut x = [0.0; 3];
-        for k in 0..3 {
+        for (k, xk) in x.iter_mut().enumerate() {
             let s = get(3 + k);
-            x[k] = if s.is_empty() {
+            *xk = if s.is_empty() {
                 0.0
             } else {
                 num(file, ln, s, &format!("GRID {id} X{}", k + 1))?

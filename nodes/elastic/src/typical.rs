@@ -111,7 +111,7 @@ pub fn typical_section_modes(p: &TypicalSection) -> Result<ModalData, String> {
     let b = p.semichord_m;
     let x_ea = b * (1.0 + p.a);
     let mut modes = Vec::new();
-    for i in 0..2 {
+    for (i, l) in lam.iter().enumerate().take(2) {
         let mut v = vecs.column(i).into_owned();
         let big = if v[0].abs() >= v[1].abs() { v[0] } else { v[1] };
         v /= big;
@@ -120,7 +120,7 @@ pub fn typical_section_modes(p: &TypicalSection) -> Result<ModalData, String> {
         shape.insert("EA".to_string(), [0.0, 0.0, v[0], 0.0, v[1], 0.0]);
         modes.push(Mode {
             name: format!("{}", i + 1),
-            frequency_hz: lam[i].max(0.0).sqrt() / (2.0 * std::f64::consts::PI),
+            frequency_hz: l.max(0.0).sqrt() / (2.0 * std::f64::consts::PI),
             generalized_mass_kg: gm,
             damping_ratio: Some(p.damping_ratio),
             structural_damping_g: None,
@@ -158,6 +158,7 @@ pub fn typical_section_modes(p: &TypicalSection) -> Result<ModalData, String> {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 

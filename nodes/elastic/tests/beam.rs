@@ -1,4 +1,5 @@
 //! Beam modal generator against analytic and published frequencies.
+#![allow(clippy::unwrap_used, clippy::panic, clippy::needless_range_loop)]
 
 use elastic::{BeamModel, BeamSet, ModalData};
 use std::path::Path;

@@ -1,5 +1,6 @@
 //! The modal module: free vibration through the real RK4 stages, apparent mass moved
 //! to the mass side, the preprocessing cache, and bad input.
+#![allow(clippy::unwrap_used, clippy::panic, clippy::needless_range_loop)]
 
 use elastic::{typical_section_modes, Elastic, ModalData, ModalParams, TypicalSection};
 use lockstep::{InProcess, Module, Participant, Progress, Scenario, Sink};

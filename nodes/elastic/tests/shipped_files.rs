@@ -1,5 +1,6 @@
 //! The modal files shipped under configs/ are what the generators produce; run with
 //! ASESIM_REGENERATE=1 to rewrite them after a deliberate change.
+#![allow(clippy::unwrap_used, clippy::panic, clippy::needless_range_loop)]
 
 use elastic::{typical_section_modes, BeamModel, BeamSet, ModalData, TypicalSection};
 use std::path::{Path, PathBuf};
