@@ -60,6 +60,7 @@
 //! assert!((l.lift_n[0] - q * 1.0 * 2.0 * std::f64::consts::PI * 0.01).abs() < 1e-9);
 //! ```
 
+pub mod cantilever;
 pub mod linear;
 pub mod section;
 pub mod theory;

@@ -195,11 +195,75 @@ impl System {
         Ok(a)
     }
 
-    /// The eigenvalues at `u_m_s`, sorted by increasing imaginary part.
-    pub fn eigenvalues(&self, u_m_s: f64) -> Result<Vec<Complex<f64>>, LinearError> {
+    /// The state matrix with the lag states of strips that share a lag pole combined
+    /// into a minimal set: the lag terms of a group enter as `B (s + lambda)^-1 C` with
+    /// `B C = A_sz A_zs` of rank at most n, factored by SVD. The eigenvalues are those of
+    /// [`System::state_matrix`] less the unobservable copies of the lag poles (which
+    /// would otherwise repeat once per strip, a multiplicity the QR iteration does not
+    /// resolve).
+    pub fn reduced_state_matrix(&self, u_m_s: f64) -> Result<DMatrix<f64>, LinearError> {
         let a = self.state_matrix(u_m_s)?;
-        let schur =
-            nalgebra::linalg::Schur::try_new(a, 1e-15, 100_000).ok_or(LinearError::Eigen(u_m_s))?;
+        let ns = 2 * self.n();
+        let nz = a.nrows() - ns;
+        if nz == 0 {
+            return Ok(a);
+        }
+        // Group lag states by their (diagonal) pole.
+        let mut groups: Vec<(f64, Vec<usize>)> = Vec::new();
+        for k in ns..a.nrows() {
+            let lam = a[(k, k)];
+            match groups.iter_mut().find(|g| g.0 == lam) {
+                Some(g) => g.1.push(k),
+                None => groups.push((lam, vec![k])),
+            }
+        }
+        let mut blocks = Vec::new();
+        for (lam, idx) in &groups {
+            let mut p = DMatrix::zeros(ns, ns);
+            for &k in idx {
+                for i in 0..ns {
+                    for j in 0..ns {
+                        p[(i, j)] += a[(i, k)] * a[(k, j)];
+                    }
+                }
+            }
+            let svd = p.svd(true, true);
+            let (Some(u), Some(vt)) = (svd.u, svd.v_t) else {
+                return Err(LinearError::Eigen(u_m_s));
+            };
+            let smax = svd.singular_values.max();
+            let r: Vec<usize> = (0..ns)
+                .filter(|&i| svd.singular_values[i] > 1e-13 * smax && smax > 0.0)
+                .collect();
+            blocks.push((*lam, r.len(), u, vt, svd.singular_values.clone(), r));
+        }
+        let nr: usize = blocks.iter().map(|b| b.1).sum();
+        let mut out = DMatrix::zeros(ns + nr, ns + nr);
+        out.view_mut((0, 0), (ns, ns))
+            .copy_from(&a.view((0, 0), (ns, ns)));
+        let mut off = ns;
+        for (lam, _, u, vt, sv, r) in &blocks {
+            for (c, &i) in r.iter().enumerate() {
+                for row in 0..ns {
+                    out[(row, off + c)] = u[(row, i)] * sv[i];
+                    out[(off + c, row)] = vt[(i, row)];
+                }
+                out[(off + c, off + c)] = *lam;
+            }
+            off += r.len();
+        }
+        Ok(out)
+    }
+
+    /// The eigenvalues at `u_m_s` (of the [`System::reduced_state_matrix`]), sorted by
+    /// increasing imaginary part.
+    pub fn eigenvalues(&self, u_m_s: f64) -> Result<Vec<Complex<f64>>, LinearError> {
+        let mut a = self.reduced_state_matrix(u_m_s)?;
+        // Structural (about omega^2) and kinematic (1) entries differ by orders of
+        // magnitude; the QR iteration converges only on the balanced matrix.
+        balance(&mut a);
+        let schur = nalgebra::linalg::Schur::try_new(a, f64::EPSILON, 100_000)
+            .ok_or(LinearError::Eigen(u_m_s))?;
         let mut e: Vec<Complex<f64>> = schur.complex_eigenvalues().iter().copied().collect();
         e.sort_by(|x, y| x.im.total_cmp(&y.im).then(x.re.total_cmp(&y.re)));
         Ok(e)
@@ -278,6 +342,51 @@ impl System {
             speed_m_s: hi,
             omega_rad_s: 0.0,
         }))
+    }
+}
+
+/// Balances `a` by a diagonal similarity of powers of 2, so that each row and column
+/// have comparable norms (Parlett & Reinsch, Numer. Math. 13, 1969; the eigenvalues are
+/// unchanged, and exactly so, since the scaling is by powers of the radix).
+pub fn balance(a: &mut DMatrix<f64>) {
+    let n = a.nrows();
+    loop {
+        let mut done = true;
+        for i in 0..n {
+            let mut c = 0.0;
+            let mut r = 0.0;
+            for j in 0..n {
+                if j != i {
+                    c += a[(j, i)].abs();
+                    r += a[(i, j)].abs();
+                }
+            }
+            if c == 0.0 || r == 0.0 {
+                continue;
+            }
+            let s = c + r;
+            let mut f = 1.0;
+            let mut g = r / 2.0;
+            while c < g {
+                f *= 2.0;
+                c *= 4.0;
+            }
+            g = r * 2.0;
+            while c > g {
+                f /= 2.0;
+                c /= 4.0;
+            }
+            if (c + r) / f < 0.95 * s {
+                done = false;
+                for j in 0..n {
+                    a[(i, j)] /= f;
+                    a[(j, i)] *= f;
+                }
+            }
+        }
+        if done {
+            return;
+        }
     }
 }
 
