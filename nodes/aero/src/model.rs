@@ -74,6 +74,9 @@ struct Term {
     alpha_dot: bool,
 }
 
+/// The most tables an aero file may hold (their values at one point live on the stack).
+pub const MAX_TABLES: usize = 128;
+
 /// Coefficient slots: CX, CY, CZ, Cl, Cm, Cn.
 const SLOTS: [&str; 6] = ["CX", "CY", "CZ", "Cl", "Cm", "Cn"];
 
@@ -126,6 +129,12 @@ impl AeroModel {
             ));
         }
         let by_name = load_tables(&f.tables, &f.breakpoints, path)?;
+        if by_name.len() > MAX_TABLES {
+            return Err(err(
+                "tables".into(),
+                format!("{} tables, at most {MAX_TABLES}", by_name.len()),
+            ));
+        }
         let names: Vec<String> = by_name.keys().cloned().collect();
         let tables: Vec<Table> = by_name.into_values().collect();
         let mut coeffs: [Vec<Term>; 6] = Default::default();
@@ -237,11 +246,16 @@ impl AeroModel {
     fn coefficients(&self, vals: &[f64; Var::COUNT], ad_scale: f64) -> ([f64; 6], [f64; 6]) {
         let mut c0 = [0.0; 6];
         let mut c1 = [0.0; 6];
+        // Each table once, however many terms use it.
+        let mut tv = [0.0; MAX_TABLES];
+        for (i, t) in self.tables.iter().enumerate() {
+            tv[i] = t.eval(vals);
+        }
         for (k, terms) in self.coeffs.iter().enumerate() {
             for t in terms {
                 let mut v = t.gain;
                 if let Some(i) = t.table {
-                    v *= self.tables[i].eval(vals);
+                    v *= tv[i];
                 }
                 for &x in &t.vars {
                     v *= vals[x as usize];

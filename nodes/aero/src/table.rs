@@ -73,7 +73,9 @@ impl Axis {
         if let Some((x0, inv_dx)) = self.uniform {
             // Eq. 23: the index by arithmetic, limited to the table's intervals.
             let s = (x - x0) * inv_dx;
-            let j = (s.floor().max(0.0) as usize).min(n - 2);
+            // `as usize` truncates and saturates (negative and NaN give 0): with the
+            // limit to 0..=n-2 this is Eq. 23's INT and its end rules.
+            let j = (s as usize).min(n - 2);
             (j, s - j as f64)
         } else {
             let j = self
@@ -104,6 +106,24 @@ impl Table {
     /// The value at the axis variables' values in `vals` (indexed by [`Var`]).
     #[inline]
     pub fn eval(&self, vals: &[f64]) -> f64 {
+        // Fast paths for the common 1-D and 2-D tables; the general N-D loop below.
+        match self.axes.as_slice() {
+            [a] => {
+                let (j, t) = a.locate(vals[a.var as usize]);
+                return self.values[j] + t * (self.values[j + 1] - self.values[j]);
+            }
+            [a, b] => {
+                let (i, u) = a.locate(vals[a.var as usize]);
+                let (j, t) = b.locate(vals[b.var as usize]);
+                let r0 = i * self.strides[0] + j;
+                let r1 = r0 + self.strides[0];
+                let v = &self.values;
+                let lo = v[r0] + t * (v[r0 + 1] - v[r0]);
+                let hi = v[r1] + t * (v[r1 + 1] - v[r1]);
+                return lo + u * (hi - lo);
+            }
+            _ => {}
+        }
         let d = self.axes.len();
         let mut idx = [0usize; MAX_DIMS];
         let mut w = [0.0f64; MAX_DIMS];

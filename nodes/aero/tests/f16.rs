@@ -84,6 +84,7 @@ fn level_trims_match_table_3_6_2() {
         ("800", "0.378", "-0.045", "-0.943"),
     ];
     let d = 180.0 / std::f64::consts::PI;
+    let mut worst = 0.0f64;
     for (vt, thr, alpha, el) in rows {
         let v: f64 = vt.parse().unwrap();
         let t = trim(&ac, &TrimSpec::new(TrimKind::Level, v * FT, 0.0))
@@ -95,6 +96,7 @@ fn level_trims_match_table_3_6_2() {
         ];
         for (k, p) in [thr, alpha, el].iter().enumerate() {
             let want: f64 = p.parse().unwrap();
+            worst = worst.max((got[k] - want).abs() / half_unit(p));
             assert!(
                 (got[k] - want).abs() <= half_unit(p) + 1e-9,
                 "{vt} ft/s, column {k}: {} vs printed {p}",
@@ -102,6 +104,7 @@ fn level_trims_match_table_3_6_2() {
             );
         }
     }
+    eprintln!("Table 3.6-2: worst {worst:.3} half-units of the last printed digit");
 }
 
 /// trim_table.toml [recomputed] rows 900 and 1000 ft/s (an independent implementation of
@@ -121,6 +124,7 @@ fn level_trims_at_900_and_1000_match_the_recomputation() {
             t.controls.elevator_rad * d,
         ];
         for (g, w) in got.iter().zip([thr, alpha, el]) {
+            eprintln!("{v} ft/s: rel {:e}", ((g - w) / w).abs());
             assert!(((g - w) / w).abs() < 1e-4, "{v}: {g} vs {w}");
         }
     }
@@ -130,6 +134,10 @@ fn check(name: &str, got: f64, printed: &str, units: f64) {
     let want: f64 = printed.parse().unwrap();
     // Digits as printed: half a unit of the last one, times `units` half-units.
     let tol = units * half_unit_sig(printed);
+    eprintln!(
+        "{name}: {got} vs printed {printed}: {:.2} half-units",
+        (got - want).abs() / half_unit_sig(printed)
+    );
     assert!(
         (got - want).abs() <= tol,
         "{name}: {got} vs printed {printed} (tolerance {tol:e})"
