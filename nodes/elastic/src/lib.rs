@@ -45,6 +45,21 @@
 //! position_m = [1.2, 0.0, 0.0]   # optional: rigid offset from the grid point
 //! ```
 //!
+//! Modes from NASTRAN instead of `[[mode]]` tables: a `[nastran]` table names the
+//! result files (relative to the modal file), and the file's own `[[strip]]`,
+//! `[[sensor]]` (and extra `[[grid]]`) tables refer to grid points by NASTRAN id
+//! (example: `configs/modal/goland_stick_nastran.toml`):
+//!
+//! ```toml
+//! [nastran]
+//! punch = "nastran/goland_stick.pch"   # SOL 103 eigenvectors, DISPLACEMENT(PUNCH)
+//! f06 = "nastran/goland_stick.f06"     # real-eigenvalue table (generalized masses)
+//! bulk = "nastran/goland_stick.bdf"    # GRID cards (basic system: x aft, y right, z up)
+//! length_m = 0.0254                    # model units: in, lbf
+//! force_n = 4.4482216
+//! damping_ratio = 0.02                 # given to every imported mode
+//! ```
+//!
 //! A point attached to a grid point moves as `t + r x offset` (small rotations). Errors
 //! (a shape naming an unknown grid point, a non-positive frequency or generalized mass,
 //! more modes requested than the file holds) name the file and the field.
@@ -141,7 +156,7 @@ mod typical;
 
 pub use beam::{BeamModel, BeamSet, Root};
 pub use eigen::generalized_eigen;
-pub use modal::{Grid, ModalData, Mode, ModeSelection, Sensor, Strip};
+pub use modal::{Grid, ModalData, Mode, ModeSelection, NastranSource, Sensor, Strip};
 pub use module::{fnv1a64, Elastic, ModalParams, Prepared};
 pub use typical::{typical_section_modes, TypicalSection};
 

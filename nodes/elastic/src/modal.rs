@@ -16,6 +16,9 @@ pub struct ModalData {
     /// Free text: where the modes came from.
     #[serde(default)]
     pub description: String,
+    /// Modes (and grid points) from NASTRAN result files instead of [[mode]] tables.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub nastran: Option<NastranSource>,
     #[serde(default, rename = "grid")]
     pub grids: Vec<Grid>,
     #[serde(default, rename = "mode")]
@@ -24,6 +27,41 @@ pub struct ModalData {
     pub strips: Vec<Strip>,
     #[serde(default, rename = "sensor", skip_serializing_if = "Vec::is_empty")]
     pub sensors: Vec<Sensor>,
+}
+
+/// NASTRAN result files whose modes and grid points a modal file takes (paths relative
+/// to the modal file); its own `[[grid]]` tables add points (e.g. strip or sensor
+/// stations), and its `[[strip]]` / `[[sensor]]` tables refer to grids by NASTRAN id.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NastranSource {
+    /// Punch file with the eigenvectors (DISPLACEMENT(PUNCH) of SOL 103).
+    pub punch: String,
+    /// f06 file with the real-eigenvalue table.
+    pub f06: String,
+    /// Bulk data with the GRID cards.
+    pub bulk: String,
+    /// One model length unit in m (0.0254 for inches).
+    #[serde(default = "one")]
+    pub length_m: f64,
+    /// One model force unit in N (4.4482216 for lbf).
+    #[serde(default = "one")]
+    pub force_n: f64,
+    /// Damping ratio given to every imported mode (NASTRAN's modes carry none).
+    #[serde(default)]
+    pub damping_ratio: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+impl NastranSource {
+    /// The three files, resolved against the modal file's folder.
+    pub fn paths(&self, modal_file: &Path) -> [std::path::PathBuf; 3] {
+        let dir = modal_file.parent().unwrap_or(Path::new("."));
+        [&self.punch, &self.f06, &self.bulk].map(|p| dir.join(p))
+    }
 }
 
 /// A grid point of the structure.
@@ -155,16 +193,57 @@ fn finite3(v: &[f64; 3]) -> bool {
 impl ModalData {
     /// Reads and checks a modal file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let (data, _text): (ModalData, String) = lockstep::scenario::load_toml(path)?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ConfigError::new(path, "", format!("cannot read: {e}")))?;
+        Self::parse(path, &text)
+    }
+
+    /// Parses and checks modal TOML text (`path` names it in errors and is the folder
+    /// against which a `[nastran]` table's files are found).
+    pub fn parse(path: &Path, text: &str) -> Result<Self, ConfigError> {
+        let mut data: ModalData = lockstep::scenario::parse_toml(path, text)?;
+        if let Some(n) = data.nastran.clone() {
+            if !data.modes.is_empty() {
+                return Err(ConfigError::new(
+                    path,
+                    "nastran",
+                    "give [[mode]] tables or a [nastran] table, not both",
+                ));
+            }
+            for (name, v) in [("length_m", n.length_m), ("force_n", n.force_n)] {
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(ConfigError::new(
+                        path,
+                        format!("nastran.{name}"),
+                        format!("must be > 0, got {v}"),
+                    ));
+                }
+            }
+            let [p, f, b] = n.paths(path);
+            let units = crate::nastran::Units {
+                length_m: n.length_m,
+                force_n: n.force_n,
+            };
+            let imported = crate::nastran::import_files(&p, &f, &b, units)?;
+            let mut grids = imported.grids;
+            grids.append(&mut data.grids);
+            data.grids = grids;
+            data.modes = imported.modes;
+            for m in &mut data.modes {
+                m.damping_ratio = Some(n.damping_ratio);
+            }
+        }
         data.validate(path)?;
         Ok(data)
     }
 
-    /// Parses and checks modal TOML text (`path` names it in errors).
-    pub fn parse(path: &Path, text: &str) -> Result<Self, ConfigError> {
-        let data: ModalData = lockstep::scenario::parse_toml(path, text)?;
-        data.validate(path)?;
-        Ok(data)
+    /// The files besides `path` itself that the model reads (a `[nastran]` table's).
+    pub fn referenced_files(path: &Path, text: &str) -> Vec<std::path::PathBuf> {
+        toml::from_str::<ModalData>(text)
+            .ok()
+            .and_then(|d| d.nastran)
+            .map(|n| n.paths(path).to_vec())
+            .unwrap_or_default()
     }
 
     /// The TOML text of this model.

@@ -206,7 +206,7 @@ impl Elastic {
         };
         let bytes = std::fs::read(&file)
             .map_err(|e| ModuleError::new(format!("{}: cannot read: {e}", file.display())))?;
-        let key_text = format!(
+        let mut key_text = format!(
             "{CACHE_FORMAT}|{}|{text}|{:?}|{:?}|{:?}|{}",
             env!("CARGO_PKG_VERSION"),
             p.beam_set,
@@ -214,6 +214,14 @@ impl Elastic {
             p.frequency_range_hz,
             fnv1a64(&bytes)
         );
+        // A modal file that takes its modes from NASTRAN files: their bytes too.
+        if p.modal_file.is_some() {
+            for f in ModalData::referenced_files(&file, &String::from_utf8_lossy(&bytes)) {
+                let b = std::fs::read(&f)
+                    .map_err(|e| ModuleError::new(format!("{}: cannot read: {e}", f.display())))?;
+                key_text.push_str(&format!("|{}", fnv1a64(&b)));
+            }
+        }
         let key = format!("{:016x}", fnv1a64(key_text.as_bytes()));
         let cache_file = if p.cache {
             let d = match &p.cache_dir {

@@ -417,6 +417,7 @@ pub fn import(
         });
     }
     let data = ModalData {
+        nastran: None,
         description: format!(
             "Imported from NASTRAN: {}, {}, {}",
             punch.0.display(),

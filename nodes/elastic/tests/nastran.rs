@@ -305,3 +305,37 @@ fn bad_nastran_files_name_the_line() {
     let e = import((pf, &good), (ff, &f06), (bf, &no_tip), Units::default()).unwrap_err();
     assert!(e.to_string().contains("grid 111"), "{e}");
 }
+
+#[test]
+fn a_modal_file_can_take_its_modes_from_nastran() {
+    // The modal file with a [nastran] table gives the same modes as the importer, plus
+    // its own strips and sensor, and runs in the module (cached on the NASTRAN files).
+    let path = dir().join("../goland_stick_nastran.toml");
+    let d = ModalData::load(&path).unwrap();
+    let direct = example();
+    assert_eq!(d.modes.len(), direct.modes.len());
+    for (a, b) in d.modes.iter().zip(&direct.modes) {
+        assert_eq!(
+            (a.frequency_hz, a.generalized_mass_kg, &a.shape),
+            (b.frequency_hz, b.generalized_mass_kg, &b.shape)
+        );
+        assert_eq!(a.zeta(), 0.0);
+    }
+    assert_eq!(d.strips.len(), 3);
+    let p: elastic::ModalParams = toml::from_str(
+        "modal_file = \"goland_stick_nastran.toml\"\nmodes = [1, 2]\ncache = false\n",
+    )
+    .unwrap();
+    let m = Elastic::from_params(&p, &dir().join("..")).unwrap();
+    // Tip strip halfway between grids 110 and 111: plunge per q is their mean T3.
+    let mean = 0.5 * (d.modes[0].shape["110"][2] + d.modes[0].shape["111"][2]);
+    assert!((m.prepared().strip_plunge[2][0] - mean).abs() < 1e-15);
+    let bad = std::fs::read_to_string(&path)
+        .unwrap()
+        .replace("\"110\", \"111\"", "\"110\", \"999\"");
+    let e = ModalData::parse(&path, &bad).unwrap_err();
+    assert!(
+        e.to_string().contains("strip[2] ('S10').interpolate") && e.to_string().contains("999"),
+        "{e}"
+    );
+}

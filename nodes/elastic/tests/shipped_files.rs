@@ -29,3 +29,23 @@ fn goland_modal_file_is_current() {
     let d = b.modes(BeamSet::Symmetric).unwrap();
     check_or_write(&configs().join("modal/goland_wing.toml"), &d);
 }
+
+#[test]
+fn every_modal_and_beam_file_loads() {
+    let mut n = 0;
+    for (sub, beam) in [("modal", false), ("beams", true)] {
+        for e in std::fs::read_dir(configs().join(sub)).unwrap() {
+            let p = e.unwrap().path();
+            if p.extension().and_then(|x| x.to_str()) != Some("toml") {
+                continue;
+            }
+            if beam {
+                BeamModel::load(&p).unwrap_or_else(|e| panic!("{e}"));
+            } else {
+                ModalData::load(&p).unwrap_or_else(|e| panic!("{e}"));
+            }
+            n += 1;
+        }
+    }
+    assert!(n >= 4);
+}
