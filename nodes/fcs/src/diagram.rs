@@ -191,6 +191,24 @@ impl FcsModule {
                 flat.input_signals[s - nb].0.clone()
             }
         };
+        for c in &flat.unit_checks {
+            let s = resolve(&flat, c.signal, nb)?;
+            if let Some(got) = &units[s] {
+                if got != &c.unit {
+                    return Err(FcsError::new(
+                        &c.file,
+                        &c.block,
+                        &c.field,
+                        format!(
+                            "the subsystem input is in '{}' but '{}' wired to it is in '{got}'",
+                            c.unit,
+                            slot_name(s)
+                        ),
+                    ));
+                }
+            }
+        }
+
         for (b, fb) in flat.blocks.iter().enumerate() {
             let err = |field: String, msg: String| FcsError::new(&fb.file, &fb.path, field, msg);
             if fb.kind.preserves_unit() {
@@ -235,24 +253,6 @@ impl FcsModule {
                 }
             }
         }
-        for c in &flat.unit_checks {
-            let s = resolve(&flat, c.signal, nb)?;
-            if let Some(got) = &units[s] {
-                if got != &c.unit {
-                    return Err(FcsError::new(
-                        &c.file,
-                        &c.block,
-                        &c.field,
-                        format!(
-                            "the subsystem input is in '{}' but '{}' wired to it is in '{got}'",
-                            c.unit,
-                            slot_name(s)
-                        ),
-                    ));
-                }
-            }
-        }
-
         let mut in_ports = Vec::new();
         let mut slot_of_input = 0;
         for (i, inp) in flat.inputs.iter().enumerate() {
@@ -904,12 +904,16 @@ fn topo_order(blocks: &[Block], nb: usize) -> Result<Vec<usize>, FcsError> {
             return Ok(());
         }
         if colour[b] == 1 {
+            // `path` runs from consumers to producers; the loop in signal-flow order
+            // starts at `b` and runs back up the path.
             let start = path.iter().position(|&p| p == b).unwrap_or(0);
-            let mut names: Vec<_> = path[start..]
-                .iter()
-                .map(|&p| blocks[p].name.clone())
-                .collect();
-            names.reverse();
+            let mut names = vec![blocks[b].name.clone()];
+            names.extend(
+                path[start + 1..]
+                    .iter()
+                    .rev()
+                    .map(|&p| blocks[p].name.clone()),
+            );
             names.push(blocks[b].name.clone());
             return Err(FcsError::new(
                 &blocks[b].file,

@@ -13,6 +13,7 @@ pub use blocks::{Criterion, Kind, Linear};
 pub use config::{unit_from_field, BLOCK_TYPES};
 pub use diagram::{Block, FcsModule};
 pub use error::FcsError;
+pub use linear::StateSpace;
 
 use lockstep::{Discipline, Module, ModuleError, NodeConfig};
 use serde::Deserialize;
