@@ -26,6 +26,16 @@
 //! let t = trim(&ac, &TrimSpec::new(TrimKind::Level, 502.0 * 0.3048, 0.0)).unwrap();
 //! println!("alpha {} rad, throttle {}", t.state.alpha_rad, t.controls.throttle);
 //! ```
+//!
+//! For a command line: [`trim::trim_file`] reads a trim request (see
+//! `configs/trim/f16_level_150ms_3000m.toml`), loads the aircraft and trims it;
+//! [`trim::TrimResult::scenario_params`] prints the result as scenario parameters.
+//! A failed trim is [`trim::TrimError::NotConverged`], naming the residual.
+//!
+//! The alpha-dot loop: coefficient terms in `alpha_dot_hat` go to the alpha-dot part of
+//! [`msgs::AeroLoads`] (`force_per_alpha_dot_n_s`, `moment_per_alpha_dot_n_m_s`); the
+//! rigid body solves the resulting linear equation for alpha-dot exactly at each stage
+//! (see the `rigid` crate docs), so no lag and no iteration enter the loop.
 
 pub mod aircraft;
 pub mod engine;

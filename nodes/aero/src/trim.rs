@@ -16,13 +16,20 @@
 //! Newton's method with a central-difference Jacobian, a backtracking line search, and
 //! several starting angles of attack; the error names the residual that did not vanish.
 
-use crate::aircraft::Aircraft;
+use crate::aircraft::{Aircraft, ModelOptions};
 use crate::engine::Engine;
+use atmos::Atmosphere;
+use lockstep::scenario::load_toml;
+use lockstep::ConfigError;
 use msgs::ControlInputs;
-use rigid::{state_from_flight, FlightState};
+use rigid::{state_from_flight, FlightState, Gravity};
+use serde::Deserialize;
+use std::path::Path;
 
-/// Which steady flight.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Which steady flight (in a request file: `kind = "level" | "turn" | "pull_up"` with
+/// `turn_rate_rad_s` or `pitch_rate_rad_s`).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum TrimKind {
     Level,
     /// Coordinated level turn at this turn rate (psi-dot), rad/s.
@@ -308,4 +315,103 @@ pub fn trim(ac: &Aircraft, spec: &TrimSpec) -> Result<TrimResult, TrimError> {
         elevator_rad: z[1],
         alpha_rad: z[4],
     })
+}
+
+/// A trim request file (what `asesim trim <file>` reads), e.g.
+///
+/// ```toml
+/// aircraft = "../aircraft/f16"     # folder with mass.toml, aero.toml, engine.toml
+/// atmosphere = "us76"              # or "stevens_adc"
+/// gravity = { model = "inverse_square" }
+/// airspeed_m_s = 150.0
+/// altitude_m = 3000.0
+/// [flight]
+/// kind = "level"                   # or "turn" (turn_rate_rad_s), "pull_up" (pitch_rate_rad_s)
+/// ```
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrimRequest {
+    /// The aircraft folder, relative to the request file.
+    pub aircraft: String,
+    #[serde(default)]
+    pub atmosphere: Atmosphere,
+    #[serde(default)]
+    pub gravity: Gravity,
+    /// Overrides the mass file's c.g. (datum, body axes, m).
+    pub cg_m: Option<[f64; 3]>,
+    pub airspeed_m_s: f64,
+    pub altitude_m: f64,
+    #[serde(default)]
+    pub heading_rad: f64,
+    pub flight: TrimKind,
+}
+
+/// Why a trim request failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TrimFileError {
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error("{file}: {source}")]
+    Trim { file: String, source: TrimError },
+}
+
+/// Loads the aircraft of a request file and trims it.
+pub fn trim_file(path: &Path) -> Result<(TrimRequest, TrimResult), TrimFileError> {
+    let (req, _): (TrimRequest, String) = load_toml(path)?;
+    let dir = path.parent().unwrap_or(Path::new(".")).join(&req.aircraft);
+    let mut ac = Aircraft::load_dir(
+        &dir,
+        ModelOptions {
+            atmosphere: req.atmosphere,
+            gravity: req.gravity,
+        },
+    )?;
+    if let Some(cg) = req.cg_m {
+        ac.set_cg(cg);
+    }
+    let mut spec = TrimSpec::new(req.flight, req.airspeed_m_s, req.altitude_m);
+    spec.heading_rad = req.heading_rad;
+    let r = trim(&ac, &spec).map_err(|source| TrimFileError::Trim {
+        file: path.display().to_string(),
+        source,
+    })?;
+    Ok((req, r))
+}
+
+impl TrimResult {
+    /// The trim as scenario parameters: the rigid body's `[node.params.initial]`, the
+    /// engine's `initial_power_pct` and a `trim_controls` node's params (full precision).
+    pub fn scenario_params(&self) -> String {
+        let s = &self.state;
+        let c = &self.controls;
+        let mut out = String::from("# rigid_body node: [node.params.initial]\n");
+        for (k, v) in [
+            ("v_m_s", s.v_m_s),
+            ("alpha_rad", s.alpha_rad),
+            ("beta_rad", s.beta_rad),
+            ("phi_rad", s.phi_rad),
+            ("theta_rad", s.theta_rad),
+            ("psi_rad", s.psi_rad),
+            ("p_rad_s", s.p_rad_s),
+            ("q_rad_s", s.q_rad_s),
+            ("r_rad_s", s.r_rad_s),
+            ("h_m", s.h_m),
+        ] {
+            out.push_str(&format!("{k} = {v:?}\n"));
+        }
+        out.push_str(&format!(
+            "# engine node: [node.params]\ninitial_power_pct = {:?}\n",
+            self.power_pct
+        ));
+        out.push_str("# trim_controls node: [node.params]\n");
+        for (k, v) in [
+            ("elevator_rad", c.elevator_rad),
+            ("aileron_rad", c.aileron_rad),
+            ("rudder_rad", c.rudder_rad),
+            ("throttle", c.throttle),
+        ] {
+            out.push_str(&format!("{k} = {v:?}\n"));
+        }
+        out
+    }
 }
