@@ -22,3 +22,16 @@ pub struct ElasticMotion {
     pub velocity_m_s: Vec<[f64; 3]>,
     pub rotation_rate_rad_s: Vec<[f64; 3]>,
 }
+
+/// Elastic accelerations at the sensors of a modal file (for accelerometers), relative
+/// to the mean axes, in the structural frame; one entry per sensor, in file order.
+/// Depends directly on the strip loads (the apparent mass makes q'' a function of them).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct ElasticAcceleration {
+    /// d^2q/dt^2 of the selected modes, per s^2.
+    pub modal_q_accel_per_s2: Vec<f64>,
+    /// Elastic translational acceleration [x, y, z] at each sensor, m/s^2.
+    pub acceleration_m_s2: Vec<[f64; 3]>,
+    /// Elastic angular acceleration [about x, y, z] at each sensor, rad/s^2.
+    pub angular_acceleration_rad_s2: Vec<[f64; 3]>,
+}

@@ -47,7 +47,7 @@ mod topics;
 pub use aircraft::{ControlInputs, Gust, PilotCommands, StripLoads, StripMotion};
 pub use codec::{decode, encode, CodecError};
 pub use control::{Control, NodePhase, Status};
-pub use elastic::ElasticMotion;
+pub use elastic::{ElasticAcceleration, ElasticMotion};
 pub use fcs::FcsSignals;
 pub use flight::{AeroLoads, BodyAccelerations, EngineOutput, RigidBodyState};
 pub use oscillator::{Force1D, MassState};
@@ -186,6 +186,7 @@ payloads! {
     AeroLoads,
     EngineOutput,
     FcsSignals,
+    ElasticAcceleration,
 }
 
 fn flatten_numbers(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, f64)>) {
