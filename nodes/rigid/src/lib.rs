@@ -762,6 +762,17 @@ impl RigidModule {
         engine: bool,
         locations: &[LocationParams],
     ) -> Result<Self, ModuleError> {
+        let ok = match gravity {
+            Gravity::InverseSquare { g0_m_s2, radius_m } => {
+                g0_m_s2.is_finite() && g0_m_s2 >= 0.0 && radius_m.is_finite() && radius_m > 0.0
+            }
+            Gravity::Constant { g_m_s2 } => g_m_s2.is_finite(),
+        };
+        if !ok {
+            return Err(ModuleError::new(format!(
+                "params.gravity: g must be finite and >= 0 and the radius > 0, got {gravity:?}"
+            )));
+        }
         let x0 = state_from_flight(initial);
         if x0.iter().any(|v| !v.is_finite()) {
             return Err(ModuleError::new(

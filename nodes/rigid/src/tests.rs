@@ -163,3 +163,69 @@ fn rejects_negative_mass_and_indefinite_inertia() {
     assert_eq!(e.field, "inertia");
     assert!(e.to_string().contains("positive definite"));
 }
+
+/// Load factors at body locations by rigid-body kinematics (a_r = a_cg + w' x r +
+/// w x (w x r)): pitching at q with pitch acceleration q' and no force, a point L ahead
+/// of the c.g. has n_x = -q^2 L/g0 and n_z = q' L/g0 (n_z positive up); a point L
+/// below has n_z = q^2 L/g0. Exact (tolerance: rounding, 1e-12).
+#[test]
+fn load_factors_at_locations_follow_rigid_kinematics() {
+    let mp = MassProperties::new(
+        100.0,
+        [[10.0, 0.0, 0.0], [0.0, 20.0, 0.0], [0.0, 0.0, 25.0]],
+        [1.0, 0.0, 0.0],
+    )
+    .unwrap();
+    let (q, l, my) = (0.7, 3.0, 40.0);
+    let locs = [
+        LocationParams {
+            name: "nose".into(),
+            position_m: [1.0 + l, 0.0, 0.0],
+        },
+        LocationParams {
+            name: "belly".into(),
+            position_m: [1.0, 0.0, l],
+        },
+    ];
+    let init = FlightState {
+        q_rad_s: q,
+        h_m: 100.0,
+        ..Default::default()
+    };
+    let m = RigidModule::new(&mp, Gravity::default(), None, &init, false, &locs).unwrap();
+    let loads = AeroLoads {
+        force_body_n: [0.0; 3],
+        moment_body_n_m: [0.0, my, 0.0],
+        force_per_alpha_dot_n_s: [0.0; 3],
+        moment_per_alpha_dot_n_m_s: [0.0; 3],
+        wind_body_m_s: [0.0; 3],
+        airspeed_m_s: 0.0,
+        alpha_air_rad: 0.0,
+        beta_air_rad: 0.0,
+        mach: 0.0,
+        qbar_pa: 0.0,
+    };
+    let specs = m.inputs();
+    let vals = [Some(Payload::from(loads))];
+    let u = Inputs::new(&specs, &vals);
+    let ctx = Ctx {
+        step: 0,
+        stage: 1,
+        t_s: 0.0,
+        dt_s: 0.01,
+    };
+    let Payload::BodyAccelerations(a) = m.output(1, &ctx, &m.initial_state(), &[], &u).unwrap()
+    else {
+        panic!("wrong payload")
+    };
+    let (g0, qd) = (G_STANDARD_M_S2, my / 20.0);
+    assert_eq!(
+        a.location_names,
+        vec!["nose".to_owned(), "belly".to_owned()]
+    );
+    assert!(a.n_x.abs() < 1e-15 && a.n_z.abs() < 1e-15);
+    assert!((a.n_x_at[0] + q * q * l / g0).abs() < 1e-12);
+    assert!((a.n_z_at[0] - qd * l / g0).abs() < 1e-12);
+    assert!((a.n_z_at[1] - q * q * l / g0).abs() < 1e-12);
+    assert!((a.omega_dot_body_rad_s2[1] - qd).abs() < 1e-12);
+}
