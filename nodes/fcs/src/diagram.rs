@@ -547,7 +547,8 @@ impl FcsModule {
     ///
     /// `op` gives operating values of signals by name, for the blocks that are linear
     /// only about an operating point: a schedule's scheduling signals (its gain is then
-    /// `K(v0)`) and a product's inputs that are not on the path.
+    /// `K(v0)`), a product's inputs that are not on the path, a switch's control input.
+    /// Signals produced by constant blocks need no entry.
     pub fn path_state_space(
         &self,
         from: &str,
@@ -599,7 +600,7 @@ impl FcsModule {
                 Some(Linear::Discrete { .. }) => {
                     return Err(FcsError::new(&bl.file, &bl.name, "", "the path contains a sampled (discrete) block; the frequency response covers continuous paths only"))
                 }
-                None if matches!(bl.kind, Kind::Schedule { .. } | Kind::Product { .. }) => {
+                None if matches!(bl.kind, Kind::Schedule { .. } | Kind::Product { .. } | Kind::Switch { .. }) => {
                     self.operating_form(b, &fwd, fs, &op_slot)?
                 }
                 None => bl.kind.small_signal().ok_or_else(|| {
@@ -658,7 +659,8 @@ impl FcsModule {
         })
     }
 
-    /// The linear form of a schedule or product about the operating point.
+    /// The linear form of a schedule, product or switch about the operating point
+    /// (values from `op`, or the value of a constant block).
     fn operating_form(
         &self,
         b: usize,
@@ -676,6 +678,9 @@ impl FcsModule {
                 .find(|(_, &v)| v == s)
                 .map(|(n, _)| n.clone())
                 .unwrap_or_default();
+            if let Some(Kind::Constant { value }) = self.blocks.get(s).map(|b| &b.kind) {
+                return Ok(*value);
+            }
             op.get(&s).copied().ok_or_else(|| {
                 FcsError::new(&bl.file, &bl.name, "", format!("the path runs through this {} block: give the operating value of signal '{name}'", bl.type_name))
             })
@@ -710,6 +715,26 @@ impl FcsModule {
                     }
                 }
                 d[(0, path[0])] = g;
+            }
+            Kind::Switch {
+                threshold,
+                criterion,
+            } => {
+                if on_path(bl.inputs[1]) {
+                    return Err(FcsError::new(
+                        &bl.file,
+                        &bl.name,
+                        "inputs[1]",
+                        "the path runs through the switch's control input",
+                    ));
+                }
+                let c = value(bl.inputs[1])?;
+                let pass = match criterion {
+                    crate::blocks::Criterion::GreaterEqual => c >= *threshold,
+                    crate::blocks::Criterion::Greater => c > *threshold,
+                    crate::blocks::Criterion::NonZero => c != 0.0,
+                };
+                d[(0, if pass { 0 } else { 2 })] = 1.0;
             }
             _ => {}
         }

@@ -87,3 +87,213 @@ fn element_responses_match_the_loop_budget_table() {
         }
     }
 }
+
+/// A single-axis rigid roll loop around the F-16 roll law (fcs_and_modes.md 2.4):
+/// p = -L_da / (s - L_p) * da_rad with L_p = -4.78 1/s, L_da = 111 1/s^2 per rad
+/// (positive aileron rolls left, Stevens & Lewis), rate gyro 50/(s+50), K_p = 0.12,
+/// the flaperon actuators. `m` is the plant input, a copy of da_rad, so that the loop
+/// can be opened there.
+fn roll_loop(extra_params: &str) -> FcsModule {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let text = format!(
+        r#"
+        include = ["{lib}", "{roll}"]
+        [params]
+        use_fp = 0.0
+        {extra_params}
+        [[output]]
+        port = "s"
+        kind = "FcsSignals"
+        signals = ["p", "roll.da", "p_cmd_deg"]
+        [[block]]
+        name = "p_cmd_deg"
+        type = "step"
+        value = 10.0
+        unit = "deg/s"
+        [[block]]
+        name = "qbar"
+        type = "constant"
+        value = 38440.0
+        unit = "Pa"
+        [[block]]
+        name = "zero"
+        type = "constant"
+        value = 0.0
+        unit = "rad/s"
+        [[block]]
+        name = "gyro"
+        type = "rate_gyro"
+        inputs = {{ rigid = "p", elastic = "zero" }}
+        [[block]]
+        name = "p_deg"
+        type = "gain"
+        input = "gyro"
+        gain = 57.29577951308232
+        unit = "deg/s"
+        [[block]]
+        name = "roll"
+        type = "f16_roll"
+        inputs = {{ p_cmd = "p_cmd_deg", p_meas = "p_deg", qbar = "qbar" }}
+        params = {{ use_fp = "use_fp" }}
+        [[block]]
+        name = "da_rad"
+        type = "gain"
+        input = "roll.da"
+        gain = 0.017453292519943295
+        unit = "rad"
+        [[block]]
+        name = "m"
+        type = "gain"
+        input = "da_rad"
+        gain = 1.0
+        [[block]]
+        name = "p"
+        type = "transfer_function"
+        input = "m"
+        num = [-111.0]
+        den = [1.0, 4.78]
+        unit = "rad/s"
+        "#,
+        lib = root.join("configs/fcs/library.toml").display(),
+        roll = root.join("configs/aircraft/f16/fcs/roll.toml").display(),
+    );
+    let dir = std::env::temp_dir().join(format!(
+        "fcs-f16-{}-{}",
+        std::process::id(),
+        extra_params.len()
+    ));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("roll_loop.toml");
+    std::fs::write(&path, text).unwrap();
+    FcsModule::load(&path, &Default::default()).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The loop transfer L = -(da_rad / m) with the loop opened at m, at `f` Hz.
+fn loop_gain(m: &FcsModule, f: f64) -> nalgebra::Complex<f64> {
+    let op = [("qbar".to_string(), 38440.0)].into_iter().collect();
+    -m.frequency_response("m", "da_rad", &op, &[f])
+        .unwrap_or_else(|e| panic!("{e}"))[0]
+}
+
+/// The frequency (Hz) in [lo, hi] where the loop's phase crosses -180 deg (L negative
+/// real), by bisection on Im L, and |L| there.
+fn crossing(m: &FcsModule, mut lo: f64, mut hi: f64) -> (f64, f64) {
+    assert!(loop_gain(m, lo).im.signum() != loop_gain(m, hi).im.signum());
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if loop_gain(m, mid).im.signum() == loop_gain(m, lo).im.signum() {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let l = loop_gain(m, lo);
+    assert!(l.re < 0.0);
+    (lo, l.norm())
+}
+
+#[test]
+fn roll_loop_phase_crossover_matches_the_loop_budget() {
+    // fcs_and_modes.md 2.4 (D): "sensor + actuator": -180 deg at 5.84 Hz, |L| = 0.140;
+    // "+ F_p": 16.7 Hz, |L| = 0.041. Given to 3 digits: tolerances half a unit of the
+    // last digit (0.005 Hz / 0.05 Hz, 5e-4).
+    let m = roll_loop("");
+    let (f, l) = crossing(&m, 3.0, 10.0);
+    assert!((f - 5.84).abs() <= 0.005, "crossing at {f} Hz");
+    assert!((l - 0.140).abs() <= 5e-4, "|L| = {l}");
+    let m = FcsModule::load(
+        &std::env::temp_dir().join(format!("fcs-f16-{}-0/roll_loop.toml", std::process::id())),
+        &[("use_fp".to_string(), 1.0)].into_iter().collect(),
+    )
+    .unwrap();
+    let (f, l) = crossing(&m, 10.0, 25.0);
+    assert!((f - 16.7).abs() <= 0.05, "crossing with F_p at {f} Hz");
+    assert!((l - 0.041).abs() <= 5e-4, "|L| with F_p = {l}");
+}
+
+#[test]
+fn closed_loop_roll_rate_step_follows_the_linear_model() {
+    // A 10 deg/s roll-rate command step, flown through the lockstep's RK4 stages at
+    // h = 1 ms for 3 s, against the exact step response of the loop's linear model
+    // (path p_cmd_deg -> p, discretized exactly with the matrix exponential). The
+    // command is small enough that no limit is reached (max |da| and rate checked),
+    // so the only difference is RK4's: bound N |lambda_max h|^5 / 120 times the
+    // steady rate. Steady state and 10-90 % rise time must agree (rise time to one
+    // step, 1 ms).
+    let m = roll_loop("");
+    let ss = m
+        .path_state_space(
+            "p_cmd_deg",
+            "p",
+            &[("qbar".to_string(), 38440.0)].into_iter().collect(),
+        )
+        .unwrap();
+    let n = ss.states();
+    let h = 1e-3;
+    let steps = 3000usize;
+    // Exact discretization of x' = A x + B u for constant u: exp([[A, B], [0, 0]] h).
+    let mut aug = nalgebra::DMatrix::zeros(n + 1, n + 1);
+    aug.view_mut((0, 0), (n, n)).copy_from(&ss.a);
+    aug.view_mut((0, n), (n, 1)).copy_from(&ss.b);
+    let e = (aug * h).exp();
+    let phi = e.view((0, 0), (n, n)).into_owned();
+    let gam = e.view((0, n), (n, 1)).into_owned();
+    let mut x = nalgebra::DVector::zeros(n);
+    let mut lin = Vec::with_capacity(steps + 1);
+    for _ in 0..=steps {
+        lin.push((&ss.c * &x)[(0, 0)] + ss.d[(0, 0)] * 10.0);
+        x = &phi * &x + &gam * 10.0;
+    }
+    let lam =
+        ss.a.complex_eigenvalues()
+            .iter()
+            .map(|l| l.norm())
+            .fold(0.0, f64::max);
+    let p_ss = *lin.last().unwrap();
+    let tol = steps as f64 * (lam * h).powi(5) / 120.0 * p_ss.abs();
+
+    let sim = {
+        use lockstep::{Participant, Progress};
+        let mut p = Participant::new("roll", Box::new(m), 0.0, h, steps as u64).unwrap();
+        let mut out = Vec::new();
+        assert_eq!(p.advance(&mut out).unwrap(), Progress::Finished);
+        out.iter()
+            .filter(|o| o.stage == 1)
+            .map(|o| match &o.payload {
+                msgs::Payload::FcsSignals(s) => (s.values[0], s.values[1]),
+                _ => unreachable!(),
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(sim.len(), steps + 1);
+    let mut max_err: f64 = 0.0;
+    for (k, ((p, da), l)) in sim.iter().zip(&lin).enumerate() {
+        max_err = max_err.max((p - l).abs());
+        assert!(
+            (p - l).abs() <= tol,
+            "t {} s: p {p} vs linear {l} (tol {tol})",
+            k as f64 * h
+        );
+        assert!(da.abs() < 21.5);
+    }
+    let rise = |y: &[f64]| {
+        let t10 = y.iter().position(|&v| v.abs() >= 0.1 * p_ss.abs()).unwrap();
+        let t90 = y.iter().position(|&v| v.abs() >= 0.9 * p_ss.abs()).unwrap();
+        (t90 - t10) as f64 * h
+    };
+    let sim_p: Vec<f64> = sim.iter().map(|s| s.0).collect();
+    assert!((rise(&sim_p) - rise(&lin)).abs() <= h);
+    // The steady rate of this proportional law: p_ss/p_cmd = L0/(1 + L0) with
+    // L0 = K_p L_da / |L_p| = 0.12 * 111 / 4.78 = 2.787 (2.4), i.e. 0.736.
+    let l0 = 0.12 * 111.0 / 4.78;
+    let want = 10.0f64.to_radians() * l0 / (1.0 + l0);
+    assert!(
+        (sim_p[steps] - want).abs() < 1e-3 * want.abs(),
+        "p_ss {} vs {want}",
+        sim_p[steps]
+    );
+    eprintln!(
+        "max |p - linear| = {max_err:e} rad/s (tol {tol:e}), rise {} s",
+        rise(&sim_p)
+    );
+}
