@@ -273,6 +273,14 @@ impl StripAero {
         self.model
     }
 
+    pub fn rho_kg_m3(&self) -> f64 {
+        self.rho
+    }
+
+    pub fn speed_m_s(&self) -> f64 {
+        self.u
+    }
+
     fn motion_of(&self, m: &StripMotion) -> Result<Vec<Motion>, ModuleError> {
         let n = self.sections.len();
         for (name, v) in [

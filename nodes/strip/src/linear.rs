@@ -91,6 +91,37 @@ pub struct Crossing {
 }
 
 impl System {
+    /// The system of a modal structure (normal modes of generalized mass m_i, frequency
+    /// w_i, damping ratio zeta_i) and strips, with the shapes at the strips per strip
+    /// and per mode (`plunge[strip][mode]`, m; `twist[strip][mode]`, rad): the model
+    /// that the elastic node and the strip module integrate in time.
+    #[allow(clippy::too_many_arguments)]
+    pub fn from_modal(
+        generalized_mass_kg: &[f64],
+        omega_rad_s: &[f64],
+        damping_ratio: &[f64],
+        plunge: &[Vec<f64>],
+        twist: &[Vec<f64>],
+        sections: &[Section],
+        model: AeroModel,
+        rho_kg_m3: f64,
+    ) -> Self {
+        Self {
+            structure: Structure::modal(generalized_mass_kg, omega_rad_s, damping_ratio),
+            strips: sections
+                .iter()
+                .enumerate()
+                .map(|(k, s)| StripShape {
+                    section: *s,
+                    plunge: plunge.get(k).cloned().unwrap_or_default(),
+                    twist: twist.get(k).cloned().unwrap_or_default(),
+                })
+                .collect(),
+            model,
+            rho_kg_m3,
+        }
+    }
+
     fn n(&self) -> usize {
         self.structure.mass.nrows()
     }
