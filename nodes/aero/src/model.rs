@@ -6,6 +6,11 @@
 //! file's moment reference point, transferred to the actual c.g. in code:
 //! `M_cg = M_ref + (r_ref - r_cg) x F` (with the total aerodynamic force).
 //!
+//! Lift and drag (`CL`, `CD`, stability axes: lift normal to the relative wind in the
+//! x-z plane, drag opposite to its x-z projection) may be given instead of or besides
+//! the body-axis forces (the terms add): `CX += -CD cos(alpha) + CL sin(alpha)`,
+//! `CZ += -CD sin(alpha) - CL cos(alpha)`. (`CL` is lift, `Cl` the rolling moment.)
+//!
 //! A term containing `alpha_dot_hat` (= alpha-dot c/2V) contributes to the alpha-dot
 //! part of the loads (`force_per_alpha_dot_n_s`, ...), which the rigid body solves
 //! exactly (see the `rigid` crate docs); such a term may contain it once, and no table
@@ -77,14 +82,14 @@ struct Term {
 /// The most tables an aero file may hold (their values at one point live on the stack).
 pub const MAX_TABLES: usize = 128;
 
-/// Coefficient slots: CX, CY, CZ, Cl, Cm, Cn.
-const SLOTS: [&str; 6] = ["CX", "CY", "CZ", "Cl", "Cm", "Cn"];
+/// Coefficient slots: CX, CY, CZ, Cl, Cm, Cn, then lift and drag (stability axes).
+const SLOTS: [&str; 8] = ["CX", "CY", "CZ", "Cl", "Cm", "Cn", "CD", "CL"];
 
 /// A loaded aerodynamic model.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AeroModel {
     tables: Vec<Table>,
-    coeffs: [Vec<Term>; 6],
+    coeffs: [Vec<Term>; 8],
     s_m2: f64,
     b_m: f64,
     c_m: f64,
@@ -137,25 +142,27 @@ impl AeroModel {
         }
         let names: Vec<String> = by_name.keys().cloned().collect();
         let tables: Vec<Table> = by_name.into_values().collect();
-        let mut coeffs: [Vec<Term>; 6] = Default::default();
-        let mut seen = [None::<&str>; 6];
+        let mut coeffs: [Vec<Term>; 8] = Default::default();
+        let mut seen = [None::<&str>; 8];
         for (key, terms) in &f.coefficients {
-            let (slot, sign) = match key.as_str() {
-                "CX" => (0, 1.0),
-                "CA" => (0, -1.0),
-                "CY" => (1, 1.0),
-                "CZ" => (2, 1.0),
-                "CN" => (2, -1.0),
-                "Cl" => (3, 1.0),
-                "Cm" => (4, 1.0),
-                "Cn" => (5, 1.0),
-                other => {
-                    return Err(err(
+            let (slot, sign) =
+                match key.as_str() {
+                    "CX" => (0, 1.0),
+                    "CA" => (0, -1.0),
+                    "CY" => (1, 1.0),
+                    "CZ" => (2, 1.0),
+                    "CN" => (2, -1.0),
+                    "Cl" => (3, 1.0),
+                    "Cm" => (4, 1.0),
+                    "Cn" => (5, 1.0),
+                    "CD" => (6, 1.0),
+                    "CL" => (7, 1.0),
+                    other => return Err(err(
                         format!("coefficients.{other}"),
-                        "unknown coefficient (known: CX or CA, CY, CZ or CN, Cl, Cm, Cn)".into(),
-                    ))
-                }
-            };
+                        "unknown coefficient (known: CX or CA, CY, CZ or CN, Cl, Cm, Cn, CD, CL)"
+                            .into(),
+                    )),
+                };
             if let Some(prev) = seen[slot] {
                 return Err(err(
                     format!("coefficients.{key}"),
@@ -236,7 +243,7 @@ impl AeroModel {
     }
 
     /// The coefficient names in slot order (for reports).
-    pub fn slots() -> [&'static str; 6] {
+    pub fn slots() -> [&'static str; 8] {
         SLOTS
     }
 
@@ -244,8 +251,8 @@ impl AeroModel {
     /// rad/s of alpha-dot), moments about the reference point.
     #[inline]
     fn coefficients(&self, vals: &[f64; Var::COUNT], ad_scale: f64) -> ([f64; 6], [f64; 6]) {
-        let mut c0 = [0.0; 6];
-        let mut c1 = [0.0; 6];
+        let mut c0 = [0.0; 8];
+        let mut c1 = [0.0; 8];
         // Each table once, however many terms use it.
         let mut tv = [0.0; MAX_TABLES];
         for (i, t) in self.tables.iter().enumerate() {
@@ -267,7 +274,19 @@ impl AeroModel {
                 }
             }
         }
-        (c0, c1)
+        // Lift and drag to body axes (stability axes: rotation by alpha about y).
+        let (sa, ca) = vals[Var::AlphaRad as usize].sin_cos();
+        let body = |c: [f64; 8]| -> [f64; 6] {
+            [
+                c[0] - c[6] * ca + c[7] * sa,
+                c[1],
+                c[2] - c[6] * sa - c[7] * ca,
+                c[3],
+                c[4],
+                c[5],
+            ]
+        };
+        (body(c0), body(c1))
     }
 
     /// The aerodynamic loads (SI, body axes, about the c.g.) for the rigid body's state,

@@ -224,3 +224,38 @@ fn unconverged_trim_names_the_residual() {
         other => panic!("expected NotConverged, got {other:?}"),
     }
 }
+
+/// Lift and drag in stability axes resolve into body axes by the angle of attack
+/// (Stevens & Lewis Eq. 2.3-2): with CL = 0.5, CD = 0.05 at alpha = 0.2 rad the body
+/// force coefficients are CX = -CD cos(a) + CL sin(a), CZ = -CD sin(a) - CL cos(a).
+/// Tolerance: rounding (1e-12 relative).
+#[test]
+fn lift_and_drag_resolve_into_body_axes() {
+    let m = model("[coefficients]\nCL = [{ gain = 0.5 }]\nCD = [{ gain = 0.05 }]\n").unwrap();
+    let mp = MassProperties::new(
+        500.0,
+        [[800.0, 0.0, 0.0], [0.0, 1500.0, 0.0], [0.0, 0.0, 2100.0]],
+        [0.0; 3],
+    )
+    .unwrap();
+    let body = RigidBody::new(&mp, Gravity::default(), None);
+    let a = 0.2f64;
+    let s = body.state_output(&rigid::state_from_flight(&FlightState {
+        v_m_s: 50.0,
+        alpha_rad: a,
+        h_m: 100.0,
+        ..Default::default()
+    }));
+    let u = ControlInputs {
+        elevator_rad: 0.0,
+        aileron_rad: 0.0,
+        rudder_rad: 0.0,
+        throttle: 0.0,
+    };
+    let l = m.loads(&s, &u, [0.0; 3], &atmos::Atmosphere::Us76.at(100.0));
+    let qs = l.qbar_pa * 20.0;
+    let cx = -0.05 * a.cos() + 0.5 * a.sin();
+    let cz = -0.05 * a.sin() - 0.5 * a.cos();
+    assert!((l.force_body_n[0] / qs - cx).abs() < 1e-12 * cx.abs());
+    assert!((l.force_body_n[2] / qs - cz).abs() < 1e-12 * cz.abs());
+}
