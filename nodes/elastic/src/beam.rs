@@ -674,6 +674,7 @@ impl BeamModel {
             strips.extend(ls);
             let lsens: Vec<Sensor> = sensors
                 .iter()
+                .filter(|s| s.position_m.map(|p| p[1] != 0.0).unwrap_or(false))
                 .map(|s| Sensor {
                     name: format!("{}L", s.name),
                     grid: s.grid.as_ref().map(|g| format!("{g}L")),

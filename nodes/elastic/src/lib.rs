@@ -87,6 +87,7 @@
 //! q0 = [0.01, 0.0]               # initial modal displacements (m or rad, see below)
 //! q_rate0_per_s = [0.0, 0.0]
 //! grid_output = true             # publish every grid point on `grids`
+//! acceleration_output = false    # publish `sensor_accelerations` (feedthrough from loads)
 //! cache = true                   # RRFLAG: reuse the preprocessing of an identical input
 //! # cache_dir = "../../target/asesim-cache"   # default $ASESIM_CACHE_DIR or <tmp>/asesim-cache
 //! ```
@@ -94,7 +95,9 @@
 //! States: `q_<mode>` then `q_rate_<mode>_per_s`. Outputs (no feedthrough: functions of
 //! the states only): `strips` ([`msgs::StripMotion`], per strip in file order), `sensors`
 //! and `grids` ([`msgs::ElasticMotion`]: modal q and q', and per point displacement,
-//! rotation and their rates). Input `loads` ([`msgs::StripLoads`]) enters only the
+//! rotation and their rates); with `acceleration_output`, also `sensor_accelerations`
+//! ([`msgs::ElasticAcceleration`], which depends directly on `loads`, since the apparent
+//! mass makes q'' a function of them). Input `loads` ([`msgs::StripLoads`]) enters only the
 //! derivatives:
 //!
 //! ```text

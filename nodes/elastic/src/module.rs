@@ -6,7 +6,7 @@ use crate::beam::{BeamModel, BeamSet};
 use crate::modal::{Attachment, ModalData, ModeSelection};
 use lockstep::scenario::params;
 use lockstep::{ConfigError, Ctx, InputSpec, Inputs, Module, ModuleError, NodeConfig, OutputSpec};
-use msgs::{ElasticMotion, Payload, PayloadKind, StripLoads, StripMotion};
+use msgs::{ElasticAcceleration, ElasticMotion, Payload, PayloadKind, StripLoads, StripMotion};
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -39,6 +39,10 @@ pub struct ModalParams {
     /// Publish the motion of every grid point on port `grids`.
     #[serde(default = "yes")]
     pub grid_output: bool,
+    /// Publish the sensors' elastic accelerations on port `sensor_accelerations`
+    /// (direct feedthrough from `loads`: one more hop per stage).
+    #[serde(default)]
+    pub acceleration_output: bool,
     /// Cache the preprocessing keyed by a hash of its inputs (RRFLAG).
     #[serde(default = "yes")]
     pub cache: bool,
@@ -137,12 +141,22 @@ impl Prepared {
     }
 }
 
+/// The output ports, in order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Port {
+    Strips,
+    Sensors,
+    Grids,
+    SensorAccelerations,
+}
+
 /// The elastic-modal module. States: q (n) then dq/dt (n).
 #[derive(Debug, Clone)]
 pub struct Elastic {
     prep: Prepared,
     aerodynamics: bool,
     grid_output: bool,
+    acceleration_output: bool,
     q0: Vec<f64>,
     qd0: Vec<f64>,
     /// Whether the preprocessing came from the cache (a repeated run).
@@ -257,13 +271,18 @@ impl Elastic {
                 let pr = Prepared::compute(&data, &sel, &file, key).map_err(cfg)?;
                 if let Some(c) = &cache_file {
                     // The cache only saves time: failing to write it is not an error.
+                    // Written under a temporary name and renamed, so that the node
+                    // processes of a distributed run, which all build this module,
+                    // never read a half-written file.
+                    let tmp = c.with_extension(format!("json.{}.tmp", std::process::id()));
                     let ok = c
                         .parent()
                         .map(|d| std::fs::create_dir_all(d).is_ok())
                         .unwrap_or(true)
                         && serde_json::to_vec(&pr)
-                            .map(|b| std::fs::write(c, b).is_ok())
-                            .unwrap_or(false);
+                            .map(|b| std::fs::write(&tmp, b).is_ok())
+                            .unwrap_or(false)
+                        && std::fs::rename(&tmp, c).is_ok();
                     if !ok {
                         tracing::warn!(
                             "elastic: could not write the preprocessing cache {}",
@@ -298,6 +317,7 @@ impl Elastic {
             prep,
             aerodynamics: p.aerodynamics,
             grid_output: p.grid_output,
+            acceleration_output: p.acceleration_output,
             q0,
             qd0,
             from_cache,
@@ -329,6 +349,7 @@ impl Elastic {
             prep,
             aerodynamics,
             grid_output: true,
+            acceleration_output: true,
             q0,
             qd0: vec![0.0; n],
             from_cache: false,
@@ -415,6 +436,25 @@ impl Elastic {
         Ok(qdd.iter().copied().collect())
     }
 
+    fn ports(&self) -> Vec<Port> {
+        let mut p = vec![Port::Strips, Port::Sensors];
+        if self.grid_output {
+            p.push(Port::Grids);
+        }
+        if self.acceleration_output {
+            p.push(Port::SensorAccelerations);
+        }
+        p
+    }
+
+    fn loads<'a>(&self, u: &Inputs<'a>) -> Result<Option<&'a StripLoads>, ModuleError> {
+        if self.aerodynamics {
+            Ok(Some(u.get_as::<StripLoads>(0)?))
+        } else {
+            Ok(None)
+        }
+    }
+
     fn motion(&self, shapes: &[[Vec<f64>; 6]], q: &[f64], qd: &[f64]) -> ElasticMotion {
         let dot = |r: &[f64], v: &[f64]| r.iter().zip(v).map(|(a, b)| a * b).sum::<f64>();
         let pick = |s: &[Vec<f64>; 6], v: &[f64], off: usize| {
@@ -440,14 +480,18 @@ impl Module for Elastic {
         }
     }
     fn outputs(&self) -> Vec<OutputSpec> {
-        let mut o = vec![
-            OutputSpec::new("strips", PayloadKind::StripMotion, &[]),
-            OutputSpec::new("sensors", PayloadKind::ElasticMotion, &[]),
-        ];
-        if self.grid_output {
-            o.push(OutputSpec::new("grids", PayloadKind::ElasticMotion, &[]));
-        }
-        o
+        let ft: &[usize] = if self.aerodynamics { &[0] } else { &[] };
+        self.ports()
+            .into_iter()
+            .map(|p| match p {
+                Port::Strips => OutputSpec::new("strips", PayloadKind::StripMotion, &[]),
+                Port::Sensors => OutputSpec::new("sensors", PayloadKind::ElasticMotion, &[]),
+                Port::Grids => OutputSpec::new("grids", PayloadKind::ElasticMotion, &[]),
+                Port::SensorAccelerations => {
+                    OutputSpec::new("sensor_accelerations", PayloadKind::ElasticAcceleration, ft)
+                }
+            })
+            .collect()
     }
     fn state_names(&self) -> Vec<String> {
         let names = &self.prep.mode_names;
@@ -472,23 +516,38 @@ impl Module for Elastic {
         _: &Ctx,
         x: &[f64],
         _: &[f64],
-        _: &Inputs<'_>,
+        u: &Inputs<'_>,
     ) -> Result<Payload, ModuleError> {
         let n = self.n_modes();
         let (q, qd) = (&x[..n], &x[n..2 * n]);
         let dot = |r: &[f64], v: &[f64]| r.iter().zip(v).map(|(a, b)| a * b).sum::<f64>();
         let pr = &self.prep;
-        match port {
-            0 => Ok(StripMotion {
+        match self.ports().get(port) {
+            Some(Port::Strips) => Ok(StripMotion {
                 plunge_m: pr.strip_plunge.iter().map(|r| dot(r, q)).collect(),
                 plunge_rate_m_s: pr.strip_plunge.iter().map(|r| dot(r, qd)).collect(),
                 twist_rad: pr.strip_twist.iter().map(|r| dot(r, q)).collect(),
                 twist_rate_rad_s: pr.strip_twist.iter().map(|r| dot(r, qd)).collect(),
             }
             .into()),
-            1 => Ok(self.motion(&pr.sensor_shapes, q, qd).into()),
-            2 => Ok(self.motion(&pr.grid_shapes, q, qd).into()),
-            _ => Err(ModuleError::new(format!("no output port {port}"))),
+            Some(Port::Sensors) => Ok(self.motion(&pr.sensor_shapes, q, qd).into()),
+            Some(Port::Grids) => Ok(self.motion(&pr.grid_shapes, q, qd).into()),
+            Some(Port::SensorAccelerations) => {
+                let qdd = self.accelerations(q, qd, self.loads(u)?)?;
+                let pick =
+                    |s: &[Vec<f64>; 6], off: usize| [0, 1, 2].map(|k| dot(&s[off + k], &qdd));
+                Ok(ElasticAcceleration {
+                    acceleration_m_s2: pr.sensor_shapes.iter().map(|s| pick(s, 0)).collect(),
+                    angular_acceleration_rad_s2: pr
+                        .sensor_shapes
+                        .iter()
+                        .map(|s| pick(s, 3))
+                        .collect(),
+                    modal_q_accel_per_s2: qdd,
+                }
+                .into())
+            }
+            None => Err(ModuleError::new(format!("no output port {port}"))),
         }
     }
     fn derivatives(
@@ -500,12 +559,7 @@ impl Module for Elastic {
         dx: &mut [f64],
     ) -> Result<(), ModuleError> {
         let n = self.n_modes();
-        let loads = if self.aerodynamics {
-            Some(u.get_as::<StripLoads>(0)?)
-        } else {
-            None
-        };
-        let qdd = self.accelerations(&x[..n], &x[n..2 * n], loads)?;
+        let qdd = self.accelerations(&x[..n], &x[n..2 * n], self.loads(u)?)?;
         dx[..n].copy_from_slice(&x[n..2 * n]);
         dx[n..2 * n].copy_from_slice(&qdd);
         Ok(())

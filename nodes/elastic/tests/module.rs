@@ -72,6 +72,27 @@ fn free_vibration_has_the_modal_frequency_and_damping() {
         tip.push(e.displacement_m[0][2]);
     }
     assert_eq!(q.len(), steps as usize + 1);
+    // Sensor accelerations (port 3) against the central difference of the sensor
+    // velocity: error <= h^2/6 max|v'''| = h^2 w^4 q0 / 6 (calculus).
+    let mut vel = Vec::new();
+    let mut acc = Vec::new();
+    for o in out.iter().filter(|o| o.stage == 1) {
+        match (&o.port, &o.payload) {
+            (1, Payload::ElasticMotion(e)) => vel.push(e.velocity_m_s[0][2]),
+            (3, Payload::ElasticAcceleration(a)) => acc.push(a.acceleration_m_s2[0][2]),
+            _ => {}
+        }
+    }
+    assert_eq!(acc.len(), vel.len());
+    let w4 = (2.0 * std::f64::consts::PI * 5.0f64).powi(4);
+    for k in 1..vel.len() - 1 {
+        let fd = (vel[k + 1] - vel[k - 1]) / (2.0 * h);
+        assert!(
+            (fd - acc[k]).abs() < h * h * w4 * q0 / 6.0 + 1e-9,
+            "step {k}: {fd} vs {}",
+            acc[k]
+        );
+    }
     let (w, zeta) = (2.0 * std::f64::consts::PI * 5.0, 0.03);
     let z = w * h;
     let wd = w * (1.0f64 - zeta * zeta).sqrt();
