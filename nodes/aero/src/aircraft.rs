@@ -90,7 +90,10 @@ impl Aircraft {
         let s = self.body.state_output(x);
         let air = self.options.atmosphere.at(s.h_m);
         let aero = self.aero.loads(&s, u, wind_ned_m_s, &air);
-        let engine = self.engine.as_ref().map(|e| e.output(&s, power_pct, &air));
+        let engine = self
+            .engine
+            .as_ref()
+            .map(|e| e.output(&s, power_pct, &air, wind_ned_m_s));
         let rigid = self
             .body
             .derivatives(x, &Loads::from_messages(&aero, engine.as_ref()))?;

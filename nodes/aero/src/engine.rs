@@ -152,10 +152,28 @@ impl Engine {
         t * self.thrust_to_n
     }
 
-    /// The engine output for the rigid body's state (Mach from its Earth-relative
-    /// speed and the air at its altitude) and the power state.
-    pub fn output(&self, s: &RigidBodyState, power_pct: f64, air: &Air) -> EngineOutput {
-        let t = self.thrust_n(power_pct, s.h_m, s.v_m_s / air.speed_of_sound_m_s);
+    /// The engine output for the rigid body's state, the wind (NED, m/s; Mach is of the
+    /// airspeed) and the air at its altitude, and the power state.
+    pub fn output(
+        &self,
+        s: &RigidBodyState,
+        power_pct: f64,
+        air: &Air,
+        wind_ned_m_s: [f64; 3],
+    ) -> EngineOutput {
+        let v = if wind_ned_m_s == [0.0; 3] {
+            s.v_m_s
+        } else {
+            let c = rigid::dcm_body_from_ned(&s.body_from_ned);
+            let va: [f64; 3] = std::array::from_fn(|i| {
+                s.velocity_body_m_s[i]
+                    - (c[i][0] * wind_ned_m_s[0]
+                        + c[i][1] * wind_ned_m_s[1]
+                        + c[i][2] * wind_ned_m_s[2])
+            });
+            (va[0] * va[0] + va[1] * va[1] + va[2] * va[2]).sqrt()
+        };
+        let t = self.thrust_n(power_pct, s.h_m, v / air.speed_of_sound_m_s);
         EngineOutput {
             thrust_n: t,
             force_body_n: [t, 0.0, 0.0],

@@ -6,8 +6,9 @@
 //!   (ControlInputs) and, with `gust = true`, `gust` (Gust); output `loads` (AeroLoads)
 //!   from the coefficient build-up of the aero file ([`model`]), with the alpha-dot part
 //!   published separately so that the rigid body solves the alpha-dot loop exactly.
-//! - `engine`: state owner (power, percent, first-order lag). Inputs `state`, `controls`;
-//!   output `thrust` (EngineOutput), which depends on the state input only.
+//! - `engine`: state owner (power, percent, first-order lag). Inputs `state`, `controls`
+//!   and, with `gust = true`, `gust`; output `thrust` (EngineOutput), which depends on
+//!   the state (and gust) input only: the throttle acts through the power lag.
 //! - `trim_controls`: constant ControlInputs from its parameters (output `controls`).
 //!
 //! Data files: mass properties (the `rigid` crate's format), `aero.toml` (reference
@@ -159,6 +160,9 @@ pub struct EngineParams {
     pub atmosphere: Atmosphere,
     /// Initial power, percent (e.g. the trim's tgear(throttle)).
     pub initial_power_pct: f64,
+    /// Take a `gust` input (Gust), so that Mach is of the airspeed.
+    #[serde(default)]
+    pub gust: bool,
 }
 
 /// The engine module (state: power, percent).
@@ -167,6 +171,7 @@ pub struct EngineModule {
     engine: Engine,
     atmosphere: Atmosphere,
     p0: f64,
+    gust: bool,
 }
 
 impl EngineModule {
@@ -181,19 +186,25 @@ impl EngineModule {
             engine: Engine::load(&dir.join(&p.engine_file)).map_err(cfg)?,
             atmosphere: p.atmosphere,
             p0: p.initial_power_pct,
+            gust: p.gust,
         })
     }
 }
 
 impl Module for EngineModule {
     fn inputs(&self) -> Vec<InputSpec> {
-        vec![
+        let mut v = vec![
             InputSpec::new("state", PayloadKind::RigidBodyState),
             InputSpec::new("controls", PayloadKind::ControlInputs),
-        ]
+        ];
+        if self.gust {
+            v.push(InputSpec::new("gust", PayloadKind::Gust));
+        }
+        v
     }
     fn outputs(&self) -> Vec<OutputSpec> {
-        vec![OutputSpec::new("thrust", PayloadKind::EngineOutput, &[0])]
+        let ft: &[usize] = if self.gust { &[0, 2] } else { &[0] };
+        vec![OutputSpec::new("thrust", PayloadKind::EngineOutput, ft)]
     }
     fn state_names(&self) -> Vec<String> {
         vec!["power_pct".into()]
@@ -210,8 +221,13 @@ impl Module for EngineModule {
         u: &Inputs<'_>,
     ) -> Result<Payload, ModuleError> {
         let s = u.get_as::<RigidBodyState>(0)?;
+        let wind = if self.gust {
+            u.get_as::<Gust>(2)?.wind_ned_m_s
+        } else {
+            [0.0; 3]
+        };
         let air = self.atmosphere.at(s.h_m);
-        Ok(self.engine.output(s, x[0], &air).into())
+        Ok(self.engine.output(s, x[0], &air, wind).into())
     }
     fn derivatives(
         &self,
