@@ -435,6 +435,7 @@ impl Module for StripAero {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+    use msgs::PayloadType;
 
     fn params(text: &str) -> StripParams {
         toml::from_str(text).unwrap()
@@ -490,6 +491,62 @@ mod tests {
         let d = clean.loads(&[0.0], &[0.0], &[0.05], &[0.0], &[]).unwrap();
         assert!((c.lift_n[0] - d.lift_n[0] - nf2).abs() < 1e-12);
         assert!((c.moment_n_m[0] - d.moment_n_m[0] - 0.2 * nf2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn indicial_lift_follows_wagner_through_the_rk4_stages() {
+        // A step in twist at t = 0, held: the circulatory lift of the Jones model is
+        // cla rho U b (U theta) phi(s), s = U t / b, with the lag states integrated by
+        // the lockstep's RK4. Reference: typical_section.toml [functions.wagner_jones_phi],
+        // 5 digits: 2e-4 relative (README). ds = 0.1 semichords per step.
+        use lockstep::{Participant, Progress};
+        let m = StripAero::new(params(
+            "model = \"jones\"\nrho_kg_m3 = 1.2\nspeed_m_s = 10.0\n[[strip]]\ny_m = 0\nsemichord_m = 1.0\na = -0.2\nwidth_m = 1\n",
+        ))
+        .unwrap();
+        let mut p = Participant::new("aero", Box::new(m), 0.0, 0.01, 1000).unwrap();
+        let motion = StripMotion {
+            plunge_m: vec![0.0],
+            plunge_rate_m_s: vec![0.0],
+            twist_rad: vec![0.01],
+            twist_rate_rad_s: vec![0.0],
+        };
+        let mut out = Vec::new();
+        let mut lift = Vec::new();
+        loop {
+            let (step, stage) = p.position();
+            if p.missing_inputs() == [0] {
+                p.deliver(0, step, stage, motion.clone().into()).unwrap();
+            }
+            let done = p.advance(&mut out).unwrap() == Progress::Finished;
+            for o in out.drain(..) {
+                if o.stage == 1 {
+                    lift.push(StripLoads::from_payload(&o.payload).unwrap().lift_n[0]);
+                }
+            }
+            if done {
+                break;
+            }
+        }
+        assert_eq!(lift.len(), 1001);
+        let steady = 2.0 * PI * 1.2 * 10.0 * 1.0 * (10.0 * 0.01);
+        for (s, phi) in [
+            (0.0, 0.5),
+            (1.0, 0.59417),
+            (2.0, 0.6655),
+            (5.0, 0.79383),
+            (10.0, 0.87864),
+            (20.0, 0.93275),
+            (50.0, 0.98304),
+            (100.0, 0.99826),
+        ] {
+            let k = (s * 10.0f64).round() as usize;
+            assert!(
+                (lift[k] / steady - phi).abs() < 2e-4 * phi,
+                "s = {s}: {}",
+                lift[k] / steady
+            );
+        }
     }
 
     #[test]
