@@ -70,6 +70,49 @@
 //! [`BeamModel::modes`] (beam finite elements) and [`nastran::import`] (a normal-modes
 //! punch file plus the f06 real-eigenvalue table).
 //!
+//! # Beam files (`configs/beams/*.toml`)
+//!
+//! [`BeamModel`] builds finite elements along a straight elastic axis (y): cubic
+//! Euler-Bernoulli bending in two planes, linear St Venant torsion, consistent mass,
+//! flap-torsion inertial coupling through the c.g. offset, and rigid lumped bodies
+//! (`t + r x offset`). `BeamModel::modes(set)` solves K x = w^2 M x (Cholesky reduction,
+//! nalgebra) and writes [`ModalData`]; `root = "centerline"` gives the symmetric or
+//! antisymmetric set of a half-wing (3 or 2 rigid-body modes left out), `mirror = true`
+//! adds the mirrored left half. Examples: `configs/beams/goland_wing.toml`,
+//! `configs/beams/half_wing_tip_missile.toml`.
+//!
+//! ```toml
+//! root = "clamped"                 # or "centerline"
+//! elastic_axis_x_m = 0.6035
+//! modes = 6                        # elastic modes to write (per set)
+//! normalization = "unit_max"       # largest component = 1 (or "mass": M_gen = 1)
+//! damping_ratio = 0.0
+//! [[segment]]                      # uniform pieces, root to tip, contiguous
+//! y_start_m = 0.0
+//! y_end_m = 6.096
+//! elements = 120
+//! ei_flap_n_m2 = 9.7734e6          # bending about x (flap, z motion)
+//! ei_chord_n_m2 = 9.7734e8         # bending about z (chordwise, x motion)
+//! gj_n_m2 = 9.8768e5
+//! mass_kg_per_m = 35.719
+//! inertia_ea_kg_m = 8.6429         # or inertia_cg_kg_m
+//! cg_aft_of_ea_m = 0.18288
+//! chord_m = 1.8288                 # for strips
+//! leading_edge_x_m = 0.0
+//! [[lumped]]                       # at a node station
+//! name = "missile"
+//! y_m = 6.096
+//! mass_kg = 86.0
+//! cg_offset_m = [-0.6, 0.15, -0.1] # from the elastic axis: aft, outboard, up
+//! inertia_kg_m2 = [0.3, 60.0, 60.0]   # about its own c.g., about x, y, z
+//! [strips]                         # equal strips, each with a grid point at its centre
+//! count = 20
+//! [[sensor]]
+//! name = "tip_le"
+//! y_m = 6.096
+//! x_m = 0.0
+//! ```
+//!
 //! # The `modal` module
 //!
 //! ```toml

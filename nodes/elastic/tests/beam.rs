@@ -253,3 +253,87 @@ fn bad_beams_name_the_field() {
     .unwrap_err();
     assert!(e.to_string().contains("line"), "{e}");
 }
+
+#[test]
+fn lumped_store_adds_its_rigid_body_inertia() {
+    // Rigid-body kinetic energy of the assembled mass matrix: for a rigid motion v,
+    // v^T M v is the mass (plunge), the moment of inertia about the x axis (roll:
+    // uz = y, rx = 1) or about the elastic axis (pitch: ry = 1) of the beam plus the
+    // store, by the parallel-axis theorem (rigid-body mechanics, exact up to round-off).
+    let text = UNIFORM.to_string()
+        + r#"
+[[lumped]]
+name = "missile"
+y_m = 2.0
+mass_kg = 20.0
+cg_offset_m = [-0.3, 0.1, -0.2]
+inertia_kg_m2 = [1.5, 0.7, 2.5]
+"#;
+    let b = beam(&text.replace(
+        "inertia_ea_kg_m = 0.5",
+        "inertia_ea_kg_m = 0.5\ncg_aft_of_ea_m = 0.1",
+    ));
+    let a = b.assemble();
+    let n = a.y_m.len();
+    let rigid = |f: &dyn Fn(f64) -> [f64; 5]| {
+        let mut v = nalgebra::DVector::zeros(5 * n);
+        for (i, &y) in a.y_m.iter().enumerate() {
+            let d = f(y);
+            for k in 0..5 {
+                v[5 * i + k] = d[k];
+            }
+        }
+        v
+    };
+    // dof order per node: ux, uz, rx, ry, rz
+    let plunge = rigid(&|_| [0.0, 1.0, 0.0, 0.0, 0.0]);
+    let roll = rigid(&|y| [0.0, y, 1.0, 0.0, 0.0]);
+    let pitch = rigid(&|_| [0.0, 0.0, 0.0, 1.0, 0.0]);
+    let e =
+        |u: &nalgebra::DVector<f64>, v: &nalgebra::DVector<f64>| (u.transpose() * &a.m * v)[(0, 0)];
+    let (m, l, ms) = (10.0, 2.0, 20.0);
+    let (dx, dy, dz) = (-0.3f64, 0.1f64, -0.2f64);
+    let close = |x: f64, y: f64| (x - y).abs() < 1e-9 * y.abs().max(1.0);
+    assert!(close(e(&plunge, &plunge), m * l + ms));
+    assert!(close(
+        e(&roll, &roll),
+        m * l.powi(3) / 3.0 + ms * ((l + dy).powi(2) + dz * dz) + 1.5
+    ));
+    assert!(close(
+        e(&pitch, &pitch),
+        0.5 * l + ms * (dx * dx + dz * dz) + 0.7
+    ));
+    // Static unbalance: c.g. 0.1 m aft on the beam, the store 0.3 m ahead: a nose-up
+    // pitch lowers points aft, so the plunge-pitch coupling is -sum(m x).
+    assert!(close(e(&plunge, &pitch), -(m * l * 0.1) - ms * dx));
+}
+
+#[test]
+fn tip_missile_lowers_the_antisymmetric_frequencies() {
+    // Rayleigh's theorem: adding mass (no stiffness) cannot raise any natural frequency
+    // (the k-th eigenvalue is monotone in M). Checked on the shipped illustrative
+    // half-wing with and without its missile, both sets.
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../configs/beams/half_wing_tip_missile.toml");
+    let with = BeamModel::load(&path).unwrap();
+    let mut without = with.clone();
+    without.lumped.retain(|l| l.name != "missile");
+    for set in [BeamSet::Symmetric, BeamSet::Antisymmetric] {
+        let a = with.modes(set).unwrap();
+        let b = without.modes(set).unwrap();
+        assert_eq!(a.modes.len(), 6);
+        for k in 0..6 {
+            assert!(
+                a.modes[k].frequency_hz <= b.modes[k].frequency_hz * (1.0 + 1e-12),
+                "{set:?} mode {}",
+                k + 1
+            );
+        }
+        assert!(
+            a.modes[0].frequency_hz < 0.99 * b.modes[0].frequency_hz,
+            "{set:?}: the missile must matter"
+        );
+        assert_eq!(a.strips.len(), 13);
+        assert_eq!(a.sensors.len(), 2);
+    }
+}
