@@ -300,6 +300,36 @@ mod tests {
     }
 
     #[test]
+    fn goland_theodorsen_flutter() {
+        // goland_wing.toml [flutter.computed.strip_theodorsen_rho_1p225] (ritz_4b_4t
+        // 137.0 m/s, 70.027 rad/s; exact 136.997544, 70.0266662) and _rho_1p02 (146.75,
+        // 69.701): README same-inputs tolerance U_F 1e-3, omega_F 2e-3. Against the
+        // published 137.2 m/s and 70.7 rad/s: U_F 0.5 %, omega_F 1.5 %.
+        let g = UniformWing::goland();
+        for (rho, uf, wf) in [
+            (1.225, 136.997544, 70.0266662),
+            (1.02, 146.747893, 69.70083),
+        ] {
+            let sys = g.ritz(4, 4, 32, AeroModel::Jones, rho);
+            let guess = sys.flutter(100.0, 200.0, 20).unwrap().unwrap();
+            let f = sys.flutter_theodorsen(guess).unwrap();
+            eprintln!(
+                "Theodorsen rho {rho}: U_F {:.4} ({:.1e}), omega_F {:.4} ({:.1e})",
+                f.speed_m_s,
+                (f.speed_m_s - uf) / uf,
+                f.omega_rad_s,
+                (f.omega_rad_s - wf) / wf
+            );
+            assert!((f.speed_m_s - uf).abs() < 1e-3 * uf, "{f:?}");
+            assert!((f.omega_rad_s - wf).abs() < 2e-3 * wf, "{f:?}");
+            if rho == 1.225 {
+                assert!((f.speed_m_s - 137.2).abs() < 5e-3 * 137.2, "{f:?}");
+                assert!((f.omega_rad_s - 70.7).abs() < 1.5e-2 * 70.7, "{f:?}");
+            }
+        }
+    }
+
+    #[test]
     fn goland_jones_modes_below_flutter() {
         // goland_wing.toml [modes_below_flutter.strip_jones_state_space], Ritz 4+4,
         // rho 1.225, 5 significant digits: 2e-4 relative on Re(s) and Im(s).

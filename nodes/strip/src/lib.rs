@@ -63,6 +63,7 @@
 pub mod cantilever;
 pub mod linear;
 pub mod section;
+pub mod theodorsen;
 pub mod theory;
 
 pub use theory::AeroModel;

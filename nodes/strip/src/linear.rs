@@ -8,6 +8,7 @@
 //! states per strip (none for the steady and quasi-steady models). The apparent-mass
 //! part of the loads is moved to the mass side, as the elastic node does.
 
+use crate::theodorsen::harmonic_loads;
 use crate::theory::{lag_rates, loads, AeroModel, Motion, Section};
 use nalgebra::{Complex, DMatrix, DVector};
 
@@ -373,6 +374,78 @@ impl System {
             speed_m_s: hi,
             omega_rad_s: 0.0,
         }))
+    }
+}
+
+impl System {
+    /// The flutter matrix `-w^2 M + i w D + K - Q(U, w)` for harmonic motion at `omega`,
+    /// with the exact Theodorsen function on every strip (whatever [`System::model`]).
+    pub fn flutter_matrix(
+        &self,
+        u_m_s: f64,
+        omega_rad_s: f64,
+    ) -> Result<DMatrix<Complex<f64>>, LinearError> {
+        self.check()?;
+        let n = self.n();
+        let s = &self.structure;
+        let w = omega_rad_s;
+        let mut f = DMatrix::from_fn(n, n, |i, j| {
+            Complex::new(
+                s.stiffness[(i, j)] - w * w * s.mass[(i, j)],
+                w * s.damping[(i, j)],
+            )
+        });
+        for st in &self.strips {
+            for j in 0..n {
+                let (l, m) = harmonic_loads(
+                    &st.section,
+                    self.rho_kg_m3,
+                    u_m_s,
+                    w,
+                    Complex::new(st.plunge[j], 0.0),
+                    Complex::new(st.twist[j], 0.0),
+                );
+                for i in 0..n {
+                    f[(i, j)] -= l * st.plunge[i] + m * st.twist[i];
+                }
+            }
+        }
+        Ok(f)
+    }
+
+    /// The flutter point with exact Theodorsen aerodynamics: Newton on det = 0 in real
+    /// (U, omega), from `guess` (e.g. the Jones-model [`System::flutter`] point, within
+    /// a few per cent of it).
+    pub fn flutter_theodorsen(&self, guess: Crossing) -> Result<Crossing, LinearError> {
+        let det = |u: f64, w: f64| -> Result<Complex<f64>, LinearError> {
+            Ok(self.flutter_matrix(u, w)?.determinant())
+        };
+        let (mut u, mut w) = (guess.speed_m_s, guess.omega_rad_s);
+        for _ in 0..60 {
+            let f0 = det(u, w)?;
+            let (du, dw) = (1e-7 * u, 1e-7 * w);
+            let fu = (det(u + du, w)? - f0) / du;
+            let fw = (det(u, w + dw)? - f0) / dw;
+            // Solve [Re fu, Re fw; Im fu, Im fw] [x; y] = -[Re f0; Im f0].
+            let d = fu.re * fw.im - fw.re * fu.im;
+            if d == 0.0 || !d.is_finite() {
+                return Err(LinearError::Eigen(u));
+            }
+            let x = -(f0.re * fw.im - fw.re * f0.im) / d;
+            let y = -(fu.re * f0.im - f0.re * fu.im) / d;
+            u += x;
+            w += y;
+            if !(u > 0.0 && w > 0.0) {
+                return Err(LinearError::Eigen(u));
+            }
+            if x.abs() < 1e-12 * u && y.abs() < 1e-12 * w {
+                return Ok(Crossing {
+                    speed_m_s: u,
+                    omega_rad_s: w,
+                });
+            }
+        }
+        Err(LinearError::Eigen(u))
     }
 }
 

@@ -211,6 +211,28 @@ mod tests {
     }
 
     #[test]
+    fn theodorsen_flutter_matches_reference() {
+        // typical_section.toml [results.flutter.theodorsen]: V_F = 2.18391496,
+        // Omega_F = 0.648983537; README: Theodorsen V_F 1e-4 (determinant method).
+        let sys = TypicalSection::hodges_pierce().system(AeroModel::Jones);
+        let guess = sys.flutter(0.5, 3.0, 50).unwrap().unwrap();
+        let f = sys.flutter_theodorsen(guess).unwrap();
+        eprintln!(
+            "Theodorsen: V_F rel err {:.1e}, Omega_F rel err {:.1e}",
+            (f.speed_m_s - 2.18391496) / 2.18391496,
+            (f.omega_rad_s - 0.648983537) / 0.648983537
+        );
+        assert!(
+            (f.speed_m_s - 2.18391496).abs() < 1e-4 * 2.18391496,
+            "{f:?}"
+        );
+        assert!(
+            (f.omega_rad_s - 0.648983537).abs() < 1e-4 * 0.648983537,
+            "{f:?}"
+        );
+    }
+
+    #[test]
     fn divergence_matches_reference() {
         // typical_section.toml [results.divergence]: V_D = sqrt(8) = 2.82842712, 1e-6.
         let ts = TypicalSection::hodges_pierce();

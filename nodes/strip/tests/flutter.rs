@@ -265,6 +265,22 @@ fn goland_flutter_eigenvalues_of_the_beam_modes() {
     assert!((f.speed_m_s - 137.38).abs() < 1e-3 * 137.38, "{f:?}");
     assert!((f.omega_rad_s - 69.355).abs() < 2e-3 * 69.355, "{f:?}");
     assert!((f.speed_m_s - 137.2).abs() < 5e-3 * 137.2, "{f:?}");
+
+    // The same modes and strips with exact Theodorsen loads (determinant method):
+    // [flutter.computed.strip_theodorsen_rho_1p225] 136.998 m/s, 70.027 rad/s (1e-3,
+    // 2e-3), and the published 137.2 m/s, 70.7 rad/s (README: 0.5 %, 1.5 %).
+    let t = lin.flutter_theodorsen(f).unwrap();
+    eprintln!(
+        "Goland Theodorsen: {t:?}: U_F {:.2e}, omega_F {:.2e}; vs published {:.2e}, {:.2e}",
+        (t.speed_m_s - 136.997544) / 136.997544,
+        (t.omega_rad_s - 70.0266662) / 70.0266662,
+        (t.speed_m_s - 137.2) / 137.2,
+        (t.omega_rad_s - 70.7) / 70.7
+    );
+    assert!((t.speed_m_s - 136.997544).abs() < 1e-3 * 137.0, "{t:?}");
+    assert!((t.omega_rad_s - 70.0266662).abs() < 2e-3 * 70.03, "{t:?}");
+    assert!((t.speed_m_s - 137.2).abs() < 5e-3 * 137.2, "{t:?}");
+    assert!((t.omega_rad_s - 70.7).abs() < 1.5e-2 * 70.7, "{t:?}");
 }
 
 #[test]
