@@ -140,7 +140,17 @@ fn modes(samples: &[f64], dt_s: f64, decimate: usize) -> Vec<ident::Mode> {
 
 /// The least damped oscillatory mode identified from a run at `speed`.
 fn least_damped(name: &str, speed: f64, strip: usize, decimate: usize) -> ident::Mode {
-    let s = load(name, speed, None, None);
+    least_damped_with(name, speed, None, strip, decimate)
+}
+
+fn least_damped_with(
+    name: &str,
+    speed: f64,
+    model: Option<&str>,
+    strip: usize,
+    decimate: usize,
+) -> ident::Mode {
+    let s = load(name, speed, model, None);
     let dt = s.run().dt_s;
     let m = modes(&twist_history(&s, strip), dt, decimate);
     m.into_iter()
@@ -211,6 +221,24 @@ fn typical_section_flutter_by_time_domain_bisection() {
     );
     assert!((vf - fe.speed_m_s).abs() < 5e-3 * fe.speed_m_s);
     assert!((vf - 2.18391496).abs() < 1e-2 * 2.18391496);
+}
+
+#[test]
+fn typical_section_quasi_steady_flutter_by_time_domain_bisection() {
+    // Quasi-steady (C = 1, apparent mass kept): typical_section.toml
+    // [results.flutter.quasi_steady] V_F = 0.937649312 from the eigenvalues (1e-6 with an
+    // exact solver); the time-domain bisection within 0.5 % (README).
+    let lin = linear_of(&load(TS, 0.5, Some("quasi_steady"), None));
+    let fe = lin.flutter(0.1, 2.0, 38).unwrap().unwrap();
+    assert!((fe.speed_m_s - 0.937649312).abs() < 1e-6 * 0.9376, "{fe:?}");
+    let vf = bisect(0.8, 1.1, 2e-4, &|v| {
+        least_damped_with(TS, v, Some("quasi_steady"), 0, 5).damping_ratio < 0.0
+    });
+    eprintln!(
+        "quasi-steady time-domain V_F = {vf}: {:.2e}",
+        (vf - fe.speed_m_s) / fe.speed_m_s
+    );
+    assert!((vf - fe.speed_m_s).abs() < 5e-3 * fe.speed_m_s);
 }
 
 #[test]
