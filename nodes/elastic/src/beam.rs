@@ -705,3 +705,35 @@ fn node_at(y: &[f64], at: f64) -> Option<usize> {
     let span = (y[y.len() - 1] - y[0]).abs().max(1e-300);
     y.iter().position(|&v| (v - at).abs() <= 1e-9 * span)
 }
+
+/// What `asesim modes` does: reads a beam file, computes one set of modes, writes the
+/// modal file `output`, and returns a table of the modes for the user.
+pub fn modes_command(input: &Path, set: BeamSet, output: &Path) -> Result<String, ConfigError> {
+    let beam = BeamModel::load(input)?;
+    let data = beam
+        .modes(set)
+        .map_err(|m| ConfigError::new(input, "", m))?;
+    data.write(output)?;
+    let mut s = format!(
+        "{}: {} modes{} -> {}\n mode  name      f [Hz]      omega [rad/s]   gen. mass [kg]\n",
+        input.display(),
+        data.modes.len(),
+        if beam.root == Root::Centerline {
+            format!(" ({set:?} set)")
+        } else {
+            String::new()
+        },
+        output.display()
+    );
+    for (i, m) in data.modes.iter().enumerate() {
+        s.push_str(&format!(
+            "{:>5}  {:<8}{:>10.4}{:>16.4}{:>17.5}\n",
+            i + 1,
+            m.name,
+            m.frequency_hz,
+            m.omega_rad_s(),
+            m.generalized_mass_kg
+        ));
+    }
+    Ok(s)
+}

@@ -200,7 +200,7 @@ mod module;
 pub mod nastran;
 mod typical;
 
-pub use beam::{BeamModel, BeamSet, Root};
+pub use beam::{modes_command, BeamModel, BeamSet, Root};
 pub use eigen::generalized_eigen;
 pub use modal::{Grid, ModalData, Mode, ModeSelection, NastranSource, Sensor, Strip};
 pub use module::{fnv1a64, Elastic, ModalParams, Prepared};

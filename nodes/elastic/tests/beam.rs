@@ -337,3 +337,23 @@ fn tip_missile_lowers_the_antisymmetric_frequencies() {
         assert_eq!(a.sensors.len(), 2);
     }
 }
+
+#[test]
+fn modes_command_writes_a_loadable_modal_file() {
+    let dir = std::env::temp_dir().join(format!("asesim-modes-cmd-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("goland.toml");
+    let input = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/beams/goland_wing.toml");
+    let table = elastic::modes_command(&input, BeamSet::Symmetric, &out).unwrap();
+    let d = ModalData::load(&out).unwrap();
+    assert_eq!(d.modes.len(), 6);
+    assert!(table.contains("48.15"), "{table}");
+    let e = elastic::modes_command(
+        Path::new("/nonexistent/beam.toml"),
+        BeamSet::Symmetric,
+        &out,
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("/nonexistent/beam.toml"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
