@@ -24,7 +24,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         rudder_rad: 0.0,
         throttle: 0.17,
     };
-    let n = 2_000_000;
+    let only_run = std::env::args().any(|a| a == "--run-only");
+    let n = if only_run { 0 } else { 2_000_000 };
     let t0 = Instant::now();
     let mut acc = 0.0;
     for i in 0..n {

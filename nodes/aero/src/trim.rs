@@ -4,14 +4,21 @@
 //!
 //! Unknowns: throttle, elevator, aileron, rudder, alpha, beta. Equations: V' = alpha' =
 //! beta' = p' = q' = r' = 0 (the other derivatives vanish or are kinematic), with the
-//! engine power at its equilibrium tgear(throttle) and zero flight-path angle. The
-//! constraints that fix the rest of the state:
-//! - level: phi = 0, theta = alpha, p = q = r = 0;
-//! - turn at psi' = w: tan(phi) = G cos(beta)/(cos(alpha) - G sin(alpha) sin(beta)),
-//!   G = w V/g; tan(theta) = (sin(phi) sin(beta) + cos(phi) sin(alpha) cos(beta)) /
-//!   (cos(alpha) cos(beta)); p = -w sin(theta), q = w sin(phi) cos(theta),
-//!   r = w cos(phi) cos(theta);
-//! - pull-up at q = w: theta = alpha, phi = p = r = 0.
+//! engine power at its equilibrium tgear(throttle) and flight-path angle gamma
+//! ([`TrimSpec::gamma_rad`], default 0). The constraints that fix the rest of the state
+//! (Stevens & Lewis Eqs. 3.6-3 and 3.6-5):
+//! - pitch from the climb constraint: with a = cos(alpha) cos(beta) and
+//!   b = sin(phi) sin(beta) + cos(phi) sin(alpha) cos(beta),
+//!   tan(theta) = (a b + sin(gamma) sqrt(a^2 - sin^2(gamma) + b^2)) / (a^2 - sin^2(gamma))
+//!   (at gamma = 0: tan(theta) = b/a; wings level: theta = alpha + gamma);
+//! - level: phi = 0, p = q = r = 0;
+//! - turn at psi' = w: the coordinated-turn bank angle, G = w V/g,
+//!   a' = 1 - G tan(alpha) sin(beta), b' = sin(gamma)/cos(beta), c = 1 + G^2 cos^2(beta),
+//!   tan(phi) = G cos(beta)/cos(alpha) ((a' - b'^2) + b' tan(alpha) sqrt(c (1 - b'^2) +
+//!   G^2 sin^2(beta))) / (a'^2 - b'^2 (1 + c tan^2(alpha))) (at gamma = 0:
+//!   G cos(beta)/(cos(alpha) - G sin(alpha) sin(beta))); p = -w sin(theta),
+//!   q = w sin(phi) cos(theta), r = w cos(phi) cos(theta);
+//! - pull-up at q = w: phi = p = r = 0 (an instantaneous trim).
 //!
 //! Newton's method with a central-difference Jacobian, a backtracking line search, and
 //! several starting angles of attack; the error names the residual that did not vanish.
@@ -74,6 +81,8 @@ pub struct TrimSpec {
     pub airspeed_m_s: f64,
     pub altitude_m: f64,
     pub heading_rad: f64,
+    /// Flight-path angle (climb positive), rad.
+    pub gamma_rad: f64,
     /// Starting point; `None` tries a few angles of attack.
     pub guess: Option<TrimUnknowns>,
     /// Convergence: every residual below this (m/s^2, rad/s, rad/s^2).
@@ -88,6 +97,7 @@ impl TrimSpec {
             airspeed_m_s,
             altitude_m,
             heading_rad: 0.0,
+            gamma_rad: 0.0,
             guess: None,
             tolerance: 1e-10,
             max_iterations: 60,
@@ -148,20 +158,36 @@ pub fn flight_state(ac: &Aircraft, spec: &TrimSpec, z: &[f64; 6]) -> FlightState
         h_m: spec.altitude_m,
         ..Default::default()
     };
+    let (sa, ca) = alpha.sin_cos();
+    let (sb, cb) = beta.sin_cos();
+    let sg = spec.gamma_rad.sin();
+    // Pitch attitude from the climb constraint (Stevens & Lewis Eq. 3.6-3).
+    let theta_of = |phi: f64| {
+        let (sf, cf) = phi.sin_cos();
+        let a = ca * cb;
+        let b = sf * sb + cf * sa * cb;
+        ((a * b + sg * (a * a - sg * sg + b * b).max(0.0).sqrt()) / (a * a - sg * sg)).atan()
+    };
     match spec.kind {
-        TrimKind::Level => f.theta_rad = alpha,
+        TrimKind::Level => f.theta_rad = theta_of(0.0),
         TrimKind::PullUp { pitch_rate_rad_s } => {
-            f.theta_rad = alpha;
+            f.theta_rad = theta_of(0.0);
             f.q_rad_s = pitch_rate_rad_s;
         }
         TrimKind::Turn { turn_rate_rad_s: w } => {
             let g = ac.body.gravity().at(spec.altitude_m);
             let gg = w * v / g;
-            let (sa, ca) = alpha.sin_cos();
-            let (sb, cb) = beta.sin_cos();
-            let phi = (gg * cb / (ca - gg * sa * sb)).atan();
+            let ta = sa / ca;
+            // Coordinated-turn bank angle (Stevens & Lewis Eq. 3.6-5).
+            let a = 1.0 - gg * ta * sb;
+            let b = sg / cb;
+            let c = 1.0 + gg * gg * cb * cb;
+            let num =
+                (a - b * b) + b * ta * (c * (1.0 - b * b) + gg * gg * sb * sb).max(0.0).sqrt();
+            let den = a * a - b * b * (1.0 + c * ta * ta);
+            let phi = (gg * cb / ca * num / den).atan();
             let (sf, cf) = phi.sin_cos();
-            let theta = ((sf * sb + cf * sa * cb) / (ca * cb)).atan();
+            let theta = theta_of(phi);
             let (st, ct) = theta.sin_cos();
             f.phi_rad = phi;
             f.theta_rad = theta;
@@ -343,6 +369,9 @@ pub struct TrimRequest {
     pub altitude_m: f64,
     #[serde(default)]
     pub heading_rad: f64,
+    /// Flight-path angle, rad (climb positive).
+    #[serde(default)]
+    pub gamma_rad: f64,
     pub flight: TrimKind,
 }
 
@@ -371,6 +400,7 @@ pub fn trim_file(path: &Path) -> Result<(TrimRequest, TrimResult), TrimFileError
     }
     let mut spec = TrimSpec::new(req.flight, req.airspeed_m_s, req.altitude_m);
     spec.heading_rad = req.heading_rad;
+    spec.gamma_rad = req.gamma_rad;
     let r = trim(&ac, &spec).map_err(|source| TrimFileError::Trim {
         file: path.display().to_string(),
         source,

@@ -259,3 +259,30 @@ fn lift_and_drag_resolve_into_body_axes() {
     assert!((l.force_body_n[0] / qs - cx).abs() < 1e-12 * cx.abs());
     assert!((l.force_body_n[2] / qs - cz).abs() < 1e-12 * cz.abs());
 }
+
+/// A climbing trim (gamma = 0.1 rad) and a climbing turn: at the trim the kinematic
+/// climb rate is V sin(gamma) (definition of the flight-path angle; exact up to the trim
+/// tolerance, checked to 1e-9 relative), and the residuals vanish.
+#[test]
+fn climbing_trims_have_the_requested_flight_path() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs/aircraft/f16");
+    let ac = Aircraft::load_dir(&dir, ModelOptions::default()).unwrap();
+    for kind in [
+        TrimKind::Level,
+        TrimKind::Turn {
+            turn_rate_rad_s: 0.1,
+        },
+    ] {
+        let mut spec = TrimSpec::new(kind, 180.0, 2000.0);
+        spec.gamma_rad = 0.1;
+        let t = trim(&ac, &spec).unwrap();
+        let x = rigid::state_from_flight(&t.state);
+        let e = ac.evaluate(&x, t.power_pct, &t.controls, [0.0; 3]).unwrap();
+        let climb = -e.rigid.dx[12];
+        assert!(
+            (climb / (180.0 * 0.1f64.sin()) - 1.0).abs() < 1e-9,
+            "{kind:?}: climb {climb}"
+        );
+        assert!(t.residuals.iter().all(|r| r.abs() < 1e-10));
+    }
+}
