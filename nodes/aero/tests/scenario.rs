@@ -116,3 +116,51 @@ fn f16_level_stays_level() {
         assert!((a.n_z_at[0] - a.n_z).abs() < 1e-6);
     }
 }
+
+/// A scenario whose aircraft file is missing or broken fails at load, before any
+/// step, with an error that names the scenario's node and the aircraft file.
+#[test]
+fn broken_aircraft_files_fail_the_scenario_load() {
+    let text = std::fs::read_to_string(root().join("configs/scenarios/f16_level.toml")).unwrap();
+    let dir = std::env::temp_dir().join(format!("asesim-f16-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let aero = root().join("configs/aircraft/f16/aero.toml");
+    let bad_aero = dir.join("aero_bad.toml");
+    // A term naming a table that does not exist.
+    let a = std::fs::read_to_string(&aero)
+        .unwrap()
+        .replace("{ table = \"CXq\"", "{ table = \"CXqq\"");
+    std::fs::write(&bad_aero, a).unwrap();
+    let abs = |p: &str| {
+        root()
+            .join("configs/scenarios")
+            .join(p)
+            .display()
+            .to_string()
+    };
+    let t = text
+        .replace(
+            "\"../aircraft/f16/mass.toml\"",
+            &format!("{:?}", abs("../aircraft/f16/mass.toml")),
+        )
+        .replace(
+            "\"../aircraft/f16/engine.toml\"",
+            &format!("{:?}", abs("../aircraft/f16/engine.toml")),
+        )
+        .replace(
+            "\"../aircraft/f16/aero.toml\"",
+            &format!("{:?}", bad_aero.display().to_string()),
+        );
+    let sc = dir.join("s.toml");
+    std::fs::write(&sc, t).unwrap();
+    let e = Scenario::load(&sc, &[rigid::DISCIPLINE, aero::DISCIPLINE])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("node[1] ('aero')")
+            && e.contains("aero_bad.toml")
+            && e.contains("coefficients.CX[1].table"),
+        "{e}"
+    );
+    assert!(e.contains("no table named 'CXqq'"), "{e}");
+}
