@@ -53,6 +53,8 @@ pub enum Kind {
     /// order, transfer function, Padé delay) in the realization of [`crate::linear`].
     Lti {
         ss: StateSpace,
+        /// Initial state (empty: zero).
+        x0: Vec<f64>,
     },
     /// `x' = k u`, output `clamp(x, min, max)`; integration stops while the state is at
     /// a limit and the input drives it further (clamping anti-windup).
@@ -156,7 +158,7 @@ impl Kind {
     /// Number of continuous states.
     pub fn n_states(&self) -> usize {
         match self {
-            Kind::Lti { ss } => ss.states(),
+            Kind::Lti { ss, .. } => ss.states(),
             Kind::Integrator { .. } => 1,
             _ => 0,
         }
@@ -176,6 +178,7 @@ impl Kind {
     pub fn initial_state(&self) -> Vec<f64> {
         match self {
             Kind::Integrator { initial, .. } => vec![*initial],
+            Kind::Lti { x0, .. } if !x0.is_empty() => x0.clone(),
             k => vec![0.0; k.n_states()],
         }
     }
@@ -211,7 +214,7 @@ impl Kind {
     /// Whether the output depends directly on the inputs at the same instant.
     pub fn feedthrough(&self) -> bool {
         match self {
-            Kind::Lti { ss } => ss.d[(0, 0)] != 0.0,
+            Kind::Lti { ss, .. } => ss.d[(0, 0)] != 0.0,
             Kind::Integrator { .. }
             | Kind::ZeroOrderHold { .. }
             | Kind::DiscreteTf { .. }
@@ -252,7 +255,7 @@ impl Kind {
             Kind::Clock => t,
             Kind::Gain { k } => k * u[0],
             Kind::Sum { signs } => signs.iter().zip(u).map(|(s, v)| s * v).sum(),
-            Kind::Lti { ss } => {
+            Kind::Lti { ss, .. } => {
                 // No direct feedthrough: the input is not read (it may not be computed).
                 let d = ss.d[(0, 0)];
                 let mut y = if d != 0.0 { d * u[0] } else { 0.0 };
@@ -357,7 +360,7 @@ impl Kind {
     /// The state derivatives.
     pub fn derivatives(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {
         match self {
-            Kind::Lti { ss } => {
+            Kind::Lti { ss, .. } => {
                 let n = ss.states();
                 for i in 0..n {
                     let mut d = ss.b[(i, 0)] * u[0];
@@ -438,7 +441,7 @@ impl Kind {
                 signs.len(),
                 signs,
             ))),
-            Kind::Lti { ss } => Linear::Continuous(ss.clone()),
+            Kind::Lti { ss, .. } => Linear::Continuous(ss.clone()),
             Kind::Integrator { k, .. } => Linear::Continuous(StateSpace {
                 a: DMatrix::zeros(1, 1),
                 b: one(*k),

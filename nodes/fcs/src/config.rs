@@ -651,6 +651,7 @@ fn primitive(
             (
                 Kind::Lti {
                     ss: linear::realize(&[k], &[tau, 1.0]),
+                    x0: Vec::new(),
                 },
                 i,
             )
@@ -663,6 +664,7 @@ fn primitive(
             (
                 Kind::Lti {
                     ss: linear::realize(&[k * lead, k], &[lag, 1.0]),
+                    x0: Vec::new(),
                 },
                 i,
             )
@@ -674,6 +676,7 @@ fn primitive(
             (
                 Kind::Lti {
                     ss: linear::realize(&[k * tau, 0.0], &[tau, 1.0]),
+                    x0: Vec::new(),
                 },
                 i,
             )
@@ -686,6 +689,7 @@ fn primitive(
             (
                 Kind::Lti {
                     ss: linear::realize(&[k * wn * wn], &[1.0, 2.0 * zeta * wn, wn * wn]),
+                    x0: Vec::new(),
                 },
                 i,
             )
@@ -698,6 +702,7 @@ fn primitive(
             (
                 Kind::Lti {
                     ss: tf_block(f, num, den, true, au)?,
+                    x0: Vec::new(),
                 },
                 i,
             )
@@ -719,6 +724,7 @@ fn primitive(
                     (
                         Kind::Lti {
                             ss: linear::realize(&n, &d),
+                            x0: Vec::new(),
                         },
                         i,
                     )
@@ -978,6 +984,36 @@ fn primitive(
             (kind, ins)
         }
         _ => unreachable_type(f, ty)?,
+    };
+    // A linear block may start in the steady state of a constant input (a filter on a
+    // sensor that reads a trim value from t0), x0 = -A^-1 B u0.
+    let kind = match kind {
+        Kind::Lti { ss, .. } if f.t.contains_key("steady_input") => {
+            let u0 = f.finite("steady_input")?;
+            let x0 = if ss.states() == 0 {
+                Vec::new()
+            } else {
+                let rhs = -&ss.b * u0;
+                let sol = ss.a.clone().lu().solve(&rhs).ok_or_else(|| {
+                    f.err(
+                        "steady_input",
+                        "the block has a pole at s = 0: it has no steady state",
+                    )
+                })?;
+                sol.iter().copied().collect()
+            };
+            Kind::Lti { ss, x0 }
+        }
+        k => {
+            if f.t.contains_key("steady_input") {
+                f.used.insert("steady_input");
+                return Err(f.err(
+                    "steady_input",
+                    format!("block type '{ty}' takes no steady_input"),
+                ));
+            }
+            k
+        }
     };
     Ok((kind, ins, by_unit))
 }
