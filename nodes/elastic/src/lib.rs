@@ -155,7 +155,8 @@
 //!
 //! The preprocessing (mode selection, beam eigen-solution if `beam_file`, the shapes at
 //! strips, sensors and grid points) is stored in the cache directory under a key that is
-//! a hash (FNV-1a) of the input file's bytes, the selection and this crate's version; a
+//! a hash (FNV-1a) of the input file's bytes (and of any NASTRAN files it names), the
+//! selection, this crate's version and the source code of the preprocessing; a
 //! repeated run reads it back instead of recomputing (the paper's `SET RRFLAG=1`).
 //!
 //! # Mean axes: the coupling to the rigid body

@@ -73,6 +73,17 @@ pub struct Prepared {
 
 const CACHE_FORMAT: &str = "asesim-elastic-prepared-1";
 
+/// The source of everything that computes [`Prepared`]: part of the cache key, so that
+/// a changed build never reuses a preprocessing of the old code.
+const PREPROCESSING_SOURCE: [&str; 6] = [
+    include_str!("module.rs"),
+    include_str!("modal.rs"),
+    include_str!("beam.rs"),
+    include_str!("nastran.rs"),
+    include_str!("eigen.rs"),
+    include_str!("typical.rs"),
+];
+
 /// FNV-1a, 64 bit: a hash that is the same on every machine and Rust release.
 pub fn fnv1a64(bytes: &[u8]) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
@@ -208,7 +219,7 @@ impl Elastic {
             }
         }
         // The cache key covers every input of the preprocessing: the file's bytes, the
-        // beam set, the selection, and this crate's version.
+        // beam set, the selection, this crate's version and the source of the code.
         let (file, text) = match (&p.modal_file, &p.beam_file) {
             (Some(f), None) => (resolve(dir, f), "modal"),
             (None, Some(f)) => (resolve(dir, f), "beam"),
@@ -228,6 +239,9 @@ impl Elastic {
             p.frequency_range_hz,
             fnv1a64(&bytes)
         );
+        for src in PREPROCESSING_SOURCE {
+            key_text.push_str(&format!("|{:016x}", fnv1a64(src.as_bytes())));
+        }
         // A modal file that takes its modes from NASTRAN files: their bytes too.
         if p.modal_file.is_some() {
             for f in ModalData::referenced_files(&file, &String::from_utf8_lossy(&bytes)) {
