@@ -378,6 +378,47 @@ mod tests {
         }
     }
 
+    /// 4-D: f = 1 + a - 2 b + 3 m + 0.1 h + a b m h (linear in each argument), with
+    /// one non-uniform axis (binary search) and linear extrapolation: exact (1e-10).
+    #[test]
+    fn four_d_multilinear_exact() {
+        let f =
+            |a: f64, b: f64, m: f64, h: f64| 1.0 + a - 2.0 * b + 3.0 * m + 0.1 * h + a * b * m * h;
+        let (aa, bb, mm, hh) = ([0.0, 2.0], [-1.0, 0.0, 1.0], [0.0, 0.3, 1.0], [0.0, 5.0]);
+        let mut l0 = Vec::new();
+        for a in aa {
+            let mut l1 = Vec::new();
+            for b in bb {
+                let mut l2 = Vec::new();
+                for m in mm {
+                    let l3: Vec<String> =
+                        hh.iter().map(|&h| format!("{:?}", f(a, b, m, h))).collect();
+                    l2.push(format!("[{}]", l3.join(",")));
+                }
+                l1.push(format!("[{}]", l2.join(",")));
+            }
+            l0.push(format!("[{}]", l1.join(",")));
+        }
+        let text = format!("[t]\naxes = [\"alpha_deg\", \"beta_deg\", \"mach\", \"altitude_m\"]\nbreakpoints = [[0.0, 2.0], [-1.0, 0.0, 1.0], [0.0, 0.3, 1.0], [0.0, 5.0]]\nextrapolate = \"linear\"\nvalues = [{}]\n", l0.join(","));
+        let t = table(&text).unwrap();
+        assert!(t.axes[2].uniform.is_none() && t.axes[1].uniform.is_some());
+        let mut vals = vec![0.0; Var::COUNT];
+        for (a, b, m, h) in [
+            (0.5, 0.5, 0.5, 2.5),
+            (3.0, -2.0, 1.4, 6.0),
+            (1.0, 0.1, 0.2, -1.0),
+        ] {
+            vals[Var::AlphaDeg as usize] = a;
+            vals[Var::BetaDeg as usize] = b;
+            vals[Var::Mach as usize] = m;
+            vals[Var::AltitudeM as usize] = h;
+            assert!(
+                (t.eval(&vals) - f(a, b, m, h)).abs() < 1e-10,
+                "{a} {b} {m} {h}"
+            );
+        }
+    }
+
     #[test]
     fn bad_tables_name_the_file_and_field() {
         let e = table("[t]\naxes = [\"alpha_deg\", \"beta_deg\"]\nbreakpoints = [[0.0, 1.0], [0.0, 2.0, 3.0]]\nextrapolate = \"linear\"\nvalues = [[1.0, 2.0, 3.0], [1.0, 2.0]]\n").unwrap_err();
