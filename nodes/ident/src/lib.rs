@@ -15,6 +15,8 @@
 //! fraction of the largest) or given ([`Order::Fixed`]). Complex-conjugate pole pairs
 //! are reported once, as one [`Mode`] with its real amplitude `2 |R_i|`; real poles
 //! (pure growth or decay, e.g. divergence) are reported with zero damped frequency.
+//! [`identify_multi`] fits several channels of one response (several sensors) with
+//! common poles.
 //!
 //! # Example
 //!
@@ -33,7 +35,7 @@
 //! assert!((m.amplitude - 1.5).abs() < 1e-6);
 //! ```
 
-use nalgebra::{Complex, DMatrix, DVector};
+use nalgebra::{Complex, DMatrix};
 use std::f64::consts::PI;
 
 /// Why identification failed.
@@ -127,11 +129,44 @@ pub struct Mode {
 /// Identifies the modes of `samples` (equally spaced by `dt_s`, seconds), sorted by
 /// increasing natural frequency.
 pub fn identify(samples: &[f64], dt_s: f64, opts: &Options) -> Result<Vec<Mode>, IdentError> {
+    let mut all = identify_multi(&[samples], dt_s, opts)?;
+    Ok(all.pop().unwrap_or_default())
+}
+
+/// Identifies the modes common to several channels of one free response (e.g. several
+/// sensors), all of the same length and time step: the poles come from the stacked
+/// Hankel matrices of every channel (for a free decay this is the eigensystem
+/// realization algorithm with one input and several outputs), the amplitude and phase
+/// of each mode from each channel. Returns, per channel, its modes in one order (by
+/// increasing natural frequency), so `result[c][i]` is mode i seen in channel c.
+pub fn identify_multi(
+    channels: &[&[f64]],
+    dt_s: f64,
+    opts: &Options,
+) -> Result<Vec<Vec<Mode>>, IdentError> {
     if !(dt_s.is_finite() && dt_s > 0.0) {
         return Err(IdentError::BadTimeStep(dt_s));
     }
-    if let Some((index, &value)) = samples.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-        return Err(IdentError::NonFinite { index, value });
+    let Some(first) = channels.first() else {
+        return Err(IdentError::BadOption {
+            field: "channels",
+            message: "no channel given".into(),
+        });
+    };
+    if let Some(c) = channels.iter().position(|c| c.len() != first.len()) {
+        return Err(IdentError::BadOption {
+            field: "channels",
+            message: format!(
+                "channel {c} has {} samples, channel 0 has {}",
+                channels[c].len(),
+                first.len()
+            ),
+        });
+    }
+    for c in channels {
+        if let Some((index, &value)) = c.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(IdentError::NonFinite { index, value });
+        }
     }
     if !(opts.pencil_fraction > 0.0 && opts.pencil_fraction < 1.0) {
         return Err(IdentError::BadOption {
@@ -139,7 +174,8 @@ pub fn identify(samples: &[f64], dt_s: f64, opts: &Options) -> Result<Vec<Mode>,
             message: format!("must lie in (0, 1), got {}", opts.pencil_fraction),
         });
     }
-    let n = samples.len();
+    let n = first.len();
+    let nch = channels.len();
     let min_order = match opts.order {
         Order::Fixed(0) => {
             return Err(IdentError::BadOption {
@@ -171,8 +207,8 @@ pub fn identify(samples: &[f64], dt_s: f64, opts: &Options) -> Result<Vec<Mode>,
     }
     let l = ((n as f64 * opts.pencil_fraction).round() as usize).clamp(min_order, n - min_order);
     let rows = n - l;
-    // Hankel matrix Y (rows x (L+1)), Y[i][j] = y[i + j].
-    let y = DMatrix::from_fn(rows, l + 1, |i, j| samples[i + j]);
+    // Hankel matrices Y (rows x (L+1)), Y[i][j] = y[i + j], of every channel, stacked.
+    let y = DMatrix::from_fn(rows * nch, l + 1, |i, j| channels[i / rows][i % rows + j]);
     let svd = y.svd(false, true);
     let v_t = svd.v_t.ok_or(IdentError::Numerical("SVD without V"))?;
     let sv = &svd.singular_values;
@@ -210,47 +246,50 @@ pub fn identify(samples: &[f64], dt_s: f64, opts: &Options) -> Result<Vec<Mode>,
         .ok_or(IdentError::Numerical("eigenvalues did not converge"))?;
     let z: Vec<Complex<f64>> = schur.complex_eigenvalues().iter().copied().collect();
 
-    // Residues by least squares on all samples: sum_i R_i z_i^k = y_k.
+    // Residues by least squares on all samples: sum_i R_i z_i^k = y_k, per channel.
     let vander = DMatrix::from_fn(n, m, |k, i| z[i].powu(k as u32));
-    let rhs = DVector::from_iterator(n, samples.iter().map(|&v| Complex::new(v, 0.0)));
+    let rhs = DMatrix::from_fn(n, nch, |k, c| Complex::new(channels[c][k], 0.0));
     let res = vander
         .svd(true, true)
         .solve(&rhs, 1e-14)
         .map_err(|_| IdentError::Numerical("residues"))?;
 
-    let mut modes = Vec::new();
-    for (i, zi) in z.iter().enumerate() {
-        // Skip the lower member of each conjugate pair; real poles once.
-        if zi.im < 0.0 {
-            continue;
-        }
-        // A pole at z = 0 or on the negative real axis has no continuous-time image
-        // within the band (it is noise at the Nyquist frequency or an artefact): skip it.
-        if zi.norm() == 0.0 {
-            continue;
-        }
-        let s = zi.ln() / dt_s;
-        let r = res[i];
-        let real_pole = zi.im == 0.0;
-        let wn = s.norm();
-        let (amplitude, phase) = if real_pole {
-            (r.re.abs(), if r.re < 0.0 { PI } else { 0.0 })
-        } else {
-            (2.0 * r.norm(), r.arg())
-        };
-        let damping_ratio = if wn > 0.0 { -s.re / wn } else { 0.0 };
-        modes.push(Mode {
-            freq_hz: wn / (2.0 * PI),
-            damped_freq_hz: if real_pole { 0.0 } else { s.im / (2.0 * PI) },
-            damping_ratio,
-            growth_rate_1_s: s.re,
-            amplitude,
-            phase_rad: phase,
-            pole_re_1_s: s.re,
-            pole_im_rad_s: if real_pole { 0.0 } else { s.im },
-        });
-    }
-    modes.sort_by(|a, b| a.freq_hz.total_cmp(&b.freq_hz));
+    // The poles to report: the upper member of each conjugate pair, real poles once. A
+    // pole at z = 0 or on the negative real axis has no continuous-time image within
+    // the band (noise at the Nyquist frequency, or an artefact): skipped.
+    let mut keep: Vec<(usize, Complex<f64>)> = z
+        .iter()
+        .enumerate()
+        .filter(|(_, zi)| zi.im > 0.0 || (zi.im == 0.0 && zi.re > 0.0))
+        .map(|(i, zi)| (i, zi.ln() / dt_s))
+        .collect();
+    keep.sort_by(|a, b| a.1.norm().total_cmp(&b.1.norm()));
+    let modes = (0..nch)
+        .map(|c| {
+            keep.iter()
+                .map(|&(i, s)| {
+                    let r = res[(i, c)];
+                    let real_pole = z[i].im == 0.0;
+                    let wn = s.norm();
+                    let (amplitude, phase) = if real_pole {
+                        (r.re.abs(), if r.re < 0.0 { PI } else { 0.0 })
+                    } else {
+                        (2.0 * r.norm(), r.arg())
+                    };
+                    Mode {
+                        freq_hz: wn / (2.0 * PI),
+                        damped_freq_hz: if real_pole { 0.0 } else { s.im / (2.0 * PI) },
+                        damping_ratio: if wn > 0.0 { -s.re / wn } else { 0.0 },
+                        growth_rate_1_s: s.re,
+                        amplitude,
+                        phase_rad: phase,
+                        pole_re_1_s: s.re,
+                        pole_im_rad_s: if real_pole { 0.0 } else { s.im },
+                    }
+                })
+                .collect()
+        })
+        .collect();
     Ok(modes)
 }
 
@@ -376,6 +415,40 @@ mod tests {
         }
         // The growing mode (zeta < 0) has a positive growth rate -zeta w.
         assert!(modes[1].growth_rate_1_s > 0.0);
+    }
+
+    #[test]
+    fn two_channels_share_poles() {
+        // Two sensors seeing the same two modes (1.3 Hz / 4 %, 3.7 Hz / 1.5 %) with
+        // different amplitudes, each with 2 % noise of its largest amplitude: issue 5's
+        // 0.1 % in frequency and 0.002 in damping; amplitudes within 5 %.
+        let dt = 0.02;
+        let a = signal(&[(1.3, 0.04, 1.0, 0.3), (3.7, 0.015, 0.6, -1.1)], dt, 600);
+        let b = signal(&[(1.3, 0.04, 0.2, 2.0), (3.7, 0.015, 1.5, 0.4)], dt, 600);
+        let mut rng = Rng(11);
+        let a: Vec<f64> = a.iter().map(|v| v + 0.02 * rng.normal()).collect();
+        let b: Vec<f64> = b.iter().map(|v| v + 0.03 * rng.normal()).collect();
+        let m = identify_multi(&[&a, &b], dt, &Options::fixed(4)).unwrap();
+        assert_eq!(m.len(), 2);
+        for (c, amps) in [(0, [1.0, 0.6]), (1, [0.2, 1.5])] {
+            assert_eq!(m[c].len(), 2, "{m:?}");
+            for (i, (f, zeta)) in [(1.3, 0.04), (3.7, 0.015)].into_iter().enumerate() {
+                let md = &m[c][i];
+                assert!((md.freq_hz - f).abs() < 1e-3 * f, "{md:?}");
+                assert!((md.damping_ratio - zeta).abs() < 0.002, "{md:?}");
+                assert!(
+                    (md.amplitude - amps[i]).abs() < 0.05 * amps[i],
+                    "channel {c}: {md:?}"
+                );
+            }
+        }
+        assert!(matches!(
+            identify_multi(&[&a, &b[..10]], dt, &Options::fixed(4)),
+            Err(IdentError::BadOption {
+                field: "channels",
+                ..
+            })
+        ));
     }
 
     #[test]
