@@ -6,6 +6,11 @@
 //! | `asesim-recorder`   | the MCAP recorder                        |
 //! | `asesim-oscillator` | the `oscillator` discipline's nodes      |
 //! | `asesim-inputs`     | the `inputs` discipline (control inputs, gusts) |
+//! | `asesim-rigid`      | the `rigid` discipline (6-DOF rigid-body dynamics) |
+//! | `asesim-aero`       | the `aero` discipline (table-driven aerodynamics, engine) |
+//! | `asesim-elastic`    | the `elastic` discipline (modal structure) |
+//! | `asesim-strip`      | the `strip` discipline (strip-theory aerodynamics of the elastic wing) |
+//! | `asesim-fcs`        | the `fcs` discipline (flight-control block diagrams) |
 //!
 //! Every binary loads the whole scenario (to check it and its wiring), so each links
 //! every discipline's library; [`DISCIPLINES`] is that list.
@@ -17,4 +22,12 @@
 use lockstep::Discipline;
 
 /// Every discipline this build of asesim knows.
-pub const DISCIPLINES: &[Discipline] = &[oscillator::DISCIPLINE, signals::DISCIPLINE];
+pub const DISCIPLINES: &[Discipline] = &[
+    oscillator::DISCIPLINE,
+    signals::DISCIPLINE,
+    rigid::DISCIPLINE,
+    aero::DISCIPLINE,
+    elastic::DISCIPLINE,
+    strip::DISCIPLINE,
+    fcs::DISCIPLINE,
+];

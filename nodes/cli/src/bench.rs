@@ -32,6 +32,9 @@ pub struct BenchArgs {
     /// Also run everything pinned to one core.
     #[arg(long)]
     pinned: bool,
+    /// Run the distributed case without the recorder (to see what recording costs).
+    #[arg(long)]
+    no_recorder: bool,
     /// (internal) answer pings on this endpoint.
     #[arg(long, hide = true)]
     pong: Option<String>,
@@ -77,7 +80,7 @@ pub fn run(a: &BenchArgs) -> Result<()> {
 
     // Distributed.
     let (s, _t2) = with_steps(&a.scenario, a.steps, "dist")?;
-    let summary = distributed(&s, &dir)?;
+    let summary = distributed(&s, &dir, !a.no_recorder)?;
     let step_s = summary.wall.as_secs_f64() / a.steps as f64;
     println!(
         "distributed:  {:>12.0} steps/s  ({:.1} us/step, {} steps, {} hops per stage, with the recorder)",
@@ -154,7 +157,7 @@ impl Drop for Kids {
     }
 }
 
-fn distributed(s: &Scenario, dir: &Path) -> Result<zbus::RunSummary> {
+fn distributed(s: &Scenario, dir: &Path, record: bool) -> Result<zbus::RunSummary> {
     let bins = crate::launch::bin_dir()?;
     let port = free_port()?;
     let hub = format!("tcp/127.0.0.1:{port}");
@@ -197,7 +200,10 @@ fn distributed(s: &Scenario, dir: &Path) -> Result<zbus::RunSummary> {
                 .with_context(|| format!("cannot start {}", n.discipline.binary))?,
         );
     }
-    let opts = zbus::CoordinatorOptions::default();
+    let opts = zbus::CoordinatorOptions {
+        recorder: record,
+        ..Default::default()
+    };
     let summary = zbus::run_coordinator(s, &run_id, &z, &opts)?;
     for c in &mut kids.0 {
         let _ = c.wait();

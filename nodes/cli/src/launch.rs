@@ -27,10 +27,7 @@ pub struct Launch {
 /// The result of a run.
 #[derive(Debug, Clone)]
 pub struct Outcome {
-    pub steps: u64,
-    pub wall: Duration,
     pub out: PathBuf,
-    pub messages: Option<u64>,
 }
 
 /// The folder of the node binaries: the one this executable is in.
@@ -102,7 +99,6 @@ pub fn distributed(l: &Launch) -> Result<Outcome> {
         });
         Ok(())
     };
-    let t0 = Instant::now();
     let started: Result<()> = (|| {
         let mut c = Command::new(bins.join("asesim-clock"));
         common(&mut c);
@@ -133,16 +129,10 @@ pub fn distributed(l: &Launch) -> Result<Outcome> {
 
     let failed = supervise(&mut procs, &interrupted, started.is_err());
     started?;
-    let wall = t0.elapsed();
     if let Some(msg) = failed {
         bail!("{msg}; recording (what was completed): {}", l.out.display());
     }
-    Ok(Outcome {
-        steps: s.last_step,
-        wall,
-        out: l.out.clone(),
-        messages: None,
-    })
+    Ok(Outcome { out: l.out.clone() })
 }
 
 /// Waits for every process. When one fails or the user interrupts, gives the others
@@ -222,10 +212,5 @@ pub fn in_process(l: &Launch) -> Result<Outcome> {
     if !l.quiet {
         print!("{}", summary.render());
     }
-    Ok(Outcome {
-        steps: s.last_step,
-        wall,
-        out: l.out.clone(),
-        messages: Some(rec.messages()),
-    })
+    Ok(Outcome { out: l.out.clone() })
 }

@@ -56,10 +56,16 @@ impl ZenohArgs {
             c.insert_json5(k, &v)
                 .map_err(|e| anyhow!("zenoh option {k} = {v}: {e}"))
         };
-        if !matches!(self.mode.as_str(), "peer" | "client" | "router") {
-            bail!("--mode must be peer, client or router, got '{}'", self.mode);
+        // An empty mode (ZenohArgs::default()) means the default, peer.
+        let mode = if self.mode.is_empty() {
+            "peer"
+        } else {
+            self.mode.as_str()
+        };
+        if !matches!(mode, "peer" | "client" | "router") {
+            bail!("--mode must be peer, client or router, got '{mode}'");
         }
-        set(&mut c, "mode", format!("{:?}", self.mode))?;
+        set(&mut c, "mode", format!("{mode:?}"))?;
         if !self.connect.is_empty() {
             set(&mut c, "connect/endpoints", json_list(&self.connect))?;
         }
