@@ -361,13 +361,12 @@ impl Kind {
     pub fn derivatives(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {
         match self {
             Kind::Lti { ss, .. } => {
-                let n = ss.states();
-                for i in 0..n {
-                    let mut d = ss.b[(i, 0)] * u[0];
-                    for j in 0..n {
-                        d += ss.a[(i, j)] * x[j];
-                    }
-                    dx[i] = d;
+                for (i, d) in dx.iter_mut().enumerate() {
+                    *d = ss.b[(i, 0)] * u[0]
+                        + x.iter()
+                            .enumerate()
+                            .map(|(j, xj)| ss.a[(i, j)] * xj)
+                            .sum::<f64>();
                 }
             }
             Kind::Integrator { k, min, max, .. } => {
@@ -392,15 +391,24 @@ impl Kind {
             Kind::ZeroOrderHold { .. } if hit => z[0] = u[0],
             Kind::DiscreteTf { ss, .. } if hit => {
                 let n = ss.states();
-                let mut yk = ss.d[(0, 0)] * u[0];
-                for j in 0..n {
-                    yk += ss.c[(0, j)] * z[j];
-                }
+                let (state, held) = z.split_at_mut(n);
+                held[0] = ss.d[(0, 0)] * u[0]
+                    + state
+                        .iter()
+                        .enumerate()
+                        .map(|(j, zj)| ss.c[(0, j)] * zj)
+                        .sum::<f64>();
                 let next: Vec<f64> = (0..n)
-                    .map(|i| ss.b[(i, 0)] * u[0] + (0..n).map(|j| ss.a[(i, j)] * z[j]).sum::<f64>())
+                    .map(|i| {
+                        ss.b[(i, 0)] * u[0]
+                            + state
+                                .iter()
+                                .enumerate()
+                                .map(|(j, zj)| ss.a[(i, j)] * zj)
+                                .sum::<f64>()
+                    })
                     .collect();
-                z[..n].copy_from_slice(&next);
-                z[n] = yk;
+                state.copy_from_slice(&next);
             }
             Kind::DelayBuffer { n, .. } if hit => {
                 z.copy_within(0..n - 1, 1);

@@ -793,7 +793,7 @@ fn primitive(
             let i = one(f)?;
             let rising = f.positive("rising")?;
             let falling = f.num_or("falling", -rising)?;
-            if !(falling < 0.0) {
+            if falling >= 0.0 || falling.is_nan() {
                 return Err(f.err(
                     "falling",
                     format!("must be < 0 (a rate of descent), got {falling}"),
@@ -1022,6 +1022,9 @@ fn unreachable_type(f: &Fields<'_>, ty: &str) -> Result<(Kind, Vec<String>), Fcs
     Err(f.err("type", format!("unknown block type '{ty}'")))
 }
 
+/// Signal names of one diagram level -> signal ids.
+type Names = BTreeMap<String, usize>;
+
 /// Flattening state.
 struct Flattener<'a> {
     subs: &'a BTreeMap<String, SubDef>,
@@ -1059,7 +1062,7 @@ impl Flattener<'_> {
         path: &str,
         scope: &Scope,
         inputs: &BTreeMap<String, usize>,
-    ) -> Result<(BTreeMap<String, usize>, BTreeMap<String, usize>), FcsError> {
+    ) -> Result<(Names, Names), FcsError> {
         let file = def.file.clone();
         let mut local: BTreeMap<String, usize> = BTreeMap::new();
         for (n, &id) in inputs {

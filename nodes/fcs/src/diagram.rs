@@ -11,6 +11,16 @@ use nalgebra::{Complex, DMatrix};
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
+/// One point of a Bode table.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BodePoint {
+    pub freq_hz: f64,
+    pub gain: Complex<f64>,
+    pub mag_db: f64,
+    /// Unwrapped phase, deg.
+    pub phase_deg: f64,
+}
+
 /// One primitive block of the flattened diagram.
 #[derive(Debug, Clone)]
 pub struct Block {
@@ -708,10 +718,10 @@ impl FcsModule {
                     return Err(FcsError::new(&bl.file, &bl.name, "inputs", "a product is linearized only with one multiplied (not divided) input on the path"));
                 }
                 let mut g = 1.0;
-                for j in 0..m {
+                for (j, (&s, &div)) in bl.inputs.iter().zip(divide).enumerate() {
                     if j != path[0] {
-                        let v = value(bl.inputs[j])?;
-                        g = if divide[j] { g / v } else { g * v };
+                        let v = value(s)?;
+                        g = if div { g / v } else { g * v };
                     }
                 }
                 d[(0, path[0])] = g;
@@ -739,6 +749,36 @@ impl FcsModule {
             _ => {}
         }
         Ok(StateSpace::gain(d))
+    }
+
+    /// A Bode table of the path `from` -> `to` (see [`FcsModule::path_state_space`]):
+    /// for each frequency (Hz), the magnitude in dB and the phase in degrees, unwrapped
+    /// from the first frequency on (so it runs continuously past -180 deg), for
+    /// `asesim fcs bode`.
+    pub fn bode(
+        &self,
+        from: &str,
+        to: &str,
+        op: &BTreeMap<String, f64>,
+        freqs_hz: &[f64],
+    ) -> Result<Vec<BodePoint>, FcsError> {
+        let g = self.frequency_response(from, to, op, freqs_hz)?;
+        let mut out = Vec::with_capacity(g.len());
+        let mut prev: Option<f64> = None;
+        for (f, g) in freqs_hz.iter().zip(g) {
+            let mut ph = g.arg().to_degrees();
+            if let Some(p) = prev {
+                ph -= 360.0 * ((ph - p) / 360.0).round();
+            }
+            prev = Some(ph);
+            out.push(BodePoint {
+                freq_hz: *f,
+                gain: g,
+                mag_db: 20.0 * g.norm().log10(),
+                phase_deg: ph,
+            });
+        }
+        Ok(out)
     }
 
     /// The frequency response (complex gains) from signal `from` to signal `to` at each

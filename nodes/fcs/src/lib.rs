@@ -1,5 +1,158 @@
-//! Flight-control system: a block-diagram module defined entirely in TOML.
-//! (Full documentation below is filled in as the crate settles.)
+//! Flight-control system: a block-diagram module defined entirely in TOML, run under
+//! the lockstep contract so its continuous blocks are integrated by the same RK4
+//! stages as the rest of the aircraft.
+//!
+//! A control engineer changes a control law, or the whole flight-control node, by
+//! editing files: the F-16 laws are in `configs/aircraft/f16/fcs/`, the actuator and
+//! sensor subsystems in `configs/fcs/library.toml`.
+//!
+//! # Use
+//!
+//! In a scenario, a node of discipline `fcs`, module `diagram`:
+//!
+//! ```toml
+//! [[node]]
+//! name = "fcs"
+//! discipline = "fcs"
+//! module = "diagram"
+//! inputs = { pilot = "stim/pilot", sensors = "rigid/sensed" }
+//! [node.params]
+//! diagram = "../aircraft/f16/fcs/f16_fcs.toml"   # relative to the scenario file
+//! set = { kp_low = 0.2, kp_high = 0.1 }          # overrides of the diagram's [params]
+//! ```
+//!
+//! In code (a unit test, a tool): [`FcsModule::load`], then run it with
+//! `lockstep::Participant` / `lockstep::InProcess`, or ask it for the frequency
+//! response of a path ([`FcsModule::frequency_response`], [`FcsModule::bode`]):
+//!
+//! ```
+//! let dir = std::env::temp_dir().join(format!("fcs-doc-{}", std::process::id()));
+//! std::fs::create_dir_all(&dir).unwrap();
+//! let file = dir.join("lag.toml");
+//! std::fs::write(&file, r#"
+//!     [[input]]
+//!     port = "in"
+//!     kind = "PilotCommands"
+//!     fields = { roll_rate_cmd_rad_s = "p_cmd" }
+//!     [[output]]
+//!     port = "out"
+//!     kind = "FcsSignals"
+//!     signals = ["f"]
+//!     [[block]]
+//!     name = "f"
+//!     type = "lag"        # 1/(0.1 s + 1)
+//!     input = "p_cmd"
+//!     tau_s = 0.1
+//! "#).unwrap();
+//! let m = fcs::FcsModule::load(&file, &Default::default()).unwrap();
+//! // |G| at the corner frequency 1/(2 pi 0.1) Hz is 1/sqrt(2).
+//! let g = m.frequency_response("p_cmd", "f", &Default::default(), &[10.0 / (2.0 * std::f64::consts::PI)]).unwrap();
+//! assert!((g[0].norm() - 0.5f64.sqrt()).abs() < 1e-12);
+//! ```
+//!
+//! # Diagram files
+//!
+//! ```toml
+//! include = ["../../../fcs/library.toml"]   # files of [subsystem.*] definitions
+//!
+//! [params]                 # the diagram's parameters (numbers), usable in any field
+//! kp = 0.12
+//!
+//! [[input]]                # a module input port: message kind, field -> signal
+//! port = "pilot"
+//! kind = "PilotCommands"
+//! fields = { roll_rate_cmd_rad_s = "p_cmd" }      # unit from the suffix: rad/s
+//! # units = { p_cmd = "rad/s" }                   # where the field name does not say
+//!
+//! [[output]]               # ControlInputs / PilotCommands: every field fed by a signal
+//! port = "surfaces"
+//! kind = "ControlInputs"
+//! fields = { elevator_rad = "dh", aileron_rad = "da", rudder_rad = "dr", throttle = "thr" }
+//!
+//! [[output]]               # FcsSignals: chosen signals, for recording
+//! port = "signals"
+//! kind = "FcsSignals"
+//! signals = ["err", "act.pos"]
+//!
+//! [[block]]                # a primitive block
+//! name = "err"
+//! type = "sum"
+//! inputs = ["p_meas", "p_cmd"]
+//! signs = "+-"
+//!
+//! [[block]]                # a subsystem instance
+//! name = "act"
+//! type = "servo1"
+//! inputs = { cmd = "err" }
+//! params = { bandwidth_rad_s = 20.2, pos_max = "21.5 * kp / kp", rate_max = 80 }
+//!
+//! [subsystem.my_filter]    # a subsystem (the paper's MACRO)
+//! inputs = [{ name = "u", unit = "deg" }]        # or just ["u"]
+//! outputs = { y = "f" }
+//! required = ["tau_s"]                           # every instance gives these
+//! params = { gain = 1.0 }                        # defaults
+//! [[subsystem.my_filter.block]]
+//! name = "f"
+//! type = "lag"
+//! input = "u"
+//! tau_s = "tau_s"
+//! gain = "gain"
+//! ```
+//!
+//! Signals are named by block (`err`), by subsystem instance and output (`act.pos`; an
+//! instance with one output also by its name), or, from outside, by path
+//! (`roll/act_left/rate`). A numeric field takes a number or an expression of the
+//! parameters in scope (`"2 * zeta * wn_rad_s"`, see [`expr`]). Any block may state the
+//! `unit` of its output.
+//!
+//! # Blocks
+//!
+//! | type | fields (defaults) | |
+//! |---|---|---|
+//! | `constant`, `step`, `ramp`, `sine`, `clock` | `value`; `time_s` (0) `initial` (0) `value`; `slope` `start_s` `initial`; `amplitude` `frequency_hz` `phase_rad` `bias` | sources |
+//! | `gain` | `input` `gain` | |
+//! | `sum` | `inputs` `signs` ("++..") | |
+//! | `integrator` | `input` `gain` (1) `min` `max` (none) `initial` (0) | clamping anti-windup |
+//! | `lag` | `input` `tau_s` `gain` (1) | K/(tau s + 1) |
+//! | `lead_lag` | `input` `lead_s` `lag_s` `gain` (1) | K(T1 s + 1)/(T2 s + 1) |
+//! | `washout` | `input` `tau_s` `gain` (1) | K tau s/(tau s + 1) |
+//! | `second_order` | `input` `wn_rad_s` `zeta` `gain` (1) | K wn^2/(s^2 + 2 zeta wn s + wn^2) |
+//! | `transfer_function` | `input` `num` `den` (descending powers) `allow_unstable` (false) | proper; [`linear`] |
+//! | `delay` | `input` `delay_s` `method` ("pade": `order` (3); "buffer": `sample_period_s`) | |
+//! | `zero_order_hold` | `input` `sample_period_s` `initial` | sampled |
+//! | `discrete_tf` | `input` `num` `den` (powers of z) `sample_period_s` | sampled |
+//! | `saturation` | `input` `min` `max` | |
+//! | `rate_limit` | `input` `rising` `falling` (-rising) `initial` | Simulink's Rate Limiter |
+//! | `dead_zone` | `input` `lower` `upper` | |
+//! | `backlash` | `input` `width` `initial` | play |
+//! | `hysteresis` | `input` `on_point` `off_point` `on_value` (1) `off_value` (0) `initially_on` | relay |
+//! | `switch` | `inputs` [a, control, b] `threshold` (0) `criterion` (">=", ">", "!=0") | |
+//! | `min`, `max`, `abs` | `inputs` / `input` | |
+//! | `product` | `inputs` `ops` ("**/") | |
+//! | `lookup`, `lookup_2d` | `input` `breakpoints` `values`; `inputs` `breakpoints1` `breakpoints2` `values` (rows) | linear, held at the ends |
+//! | `schedule` | `input` `by` (1 or 2 signals) `variable` ("dynamic_pressure", "mach", "altitude") `breakpoints` `gains` | K(v) u |
+//!
+//! Linear dynamic blocks take `steady_input`: start in the steady state of that
+//! constant input (a sensor filter that reads a trim value at t0).
+//!
+//! # States and timing
+//!
+//! Continuous states of every block are module states (`x`), integrated by the
+//! runner's RK4 stages. Sampled blocks update at their own period, which must be a
+//! whole multiple of the run's step, on step boundaries, and hold their output between
+//! updates; a value sampled at `t_k` is seen from `t_{k+1}` (one base step of
+//! computation delay, as in a digital flight computer of that frame time). The rate
+//! limiter, backlash and relay keep their output at the last step boundary. The order
+//! at a step boundary is documented on [`FcsModule`]'s `end_step`.
+//!
+//! # Checks before the run
+//!
+//! Every input wired; no unknown signal, block type, field or parameter; no algebraic
+//! loop (a cycle of blocks that all pass their input straight through); units equal
+//! where stated (carried through unit-preserving blocks such as filters and limiters);
+//! limits ordered; transfer functions proper, and stable unless `allow_unstable`; no
+//! subsystem that instantiates itself. Errors ([`FcsError`]) name the file, the block
+//! (by path) and the field or port.
 
 mod blocks;
 mod config;
@@ -11,7 +164,7 @@ pub mod table;
 
 pub use blocks::{Criterion, Kind, Linear};
 pub use config::{unit_from_field, BLOCK_TYPES};
-pub use diagram::{Block, FcsModule};
+pub use diagram::{Block, BodePoint, FcsModule};
 pub use error::FcsError;
 pub use linear::StateSpace;
 

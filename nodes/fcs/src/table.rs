@@ -62,6 +62,7 @@ pub fn interp2(bp1: &[f64], bp2: &[f64], v: &[f64], x1: f64, x2: f64) -> f64 {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 

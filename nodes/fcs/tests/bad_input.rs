@@ -1,5 +1,6 @@
 //! Bad input: each error names the file, the block and the field, and says what is
 //! wrong.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod util;
 use util::{library_path, load_err};

@@ -6,6 +6,7 @@
 //! error is at most `N |lambda h|^5 / 120` times the amplitude. Each test states the
 //! bound for its step and poles; the assertions use that bound (rounded up to the next
 //! power of ten, which also covers rounding, ~1e-15 per step).
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod util;
 use util::run;

@@ -1,5 +1,6 @@
 //! The F-16 control laws of configs/aircraft/f16/fcs/ against the numbers of
 //! shared/reference/f16/fcs_and_modes.md.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use fcs::FcsModule;
 use std::path::PathBuf;
@@ -36,7 +37,9 @@ fn element_responses_match_the_loop_budget_table() {
     // region), F_p = R5, prefilter = R3.
     let m = f16();
     let freqs = [3.25, 3.9, 6.4, 11.0];
-    let rows: [(&str, &str, [(f64, f64); 4]); 4] = [
+    // (from, to, [(|G|, phase deg) at each frequency])
+    type Row<'a> = (&'a str, &'a str, [(f64, f64); 4]);
+    let rows: [Row; 4] = [
         (
             "p",
             "gyro_p",

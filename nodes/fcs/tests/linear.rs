@@ -1,5 +1,6 @@
 //! Linear forms: the general transfer function's state-space realization against the
 //! polynomial ratio, and the frequency response of a path through a diagram.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod util;
 use fcs::{linear, Kind, Linear};
@@ -160,4 +161,43 @@ fn path_response_closes_inner_loops() {
         let want = Complex::new(7.0, 0.0) / (s + 7.0);
         assert!(((g - want) / want).norm() < 1e-12);
     }
+}
+
+#[test]
+fn bode_phase_is_unwrapped_past_minus_180() {
+    // Three equal lags 1/(s/10 + 1)^3: phase -3 atan(w/10), which passes -180 deg at
+    // w = 10 sqrt(3) and tends to -270 deg; magnitude -30 log10(1 + (w/10)^2) dB.
+    // Exact to rounding: tolerance 1e-9 deg and 1e-9 dB.
+    let m = util::load(
+        r#"
+        [[input]]
+        port = "in"
+        kind = "FcsSignals"
+        fields = { "values[0]" = "u" }
+        [[block]]
+        name = "a"
+        type = "lag"
+        input = "u"
+        tau_s = 0.1
+        [[block]]
+        name = "b"
+        type = "lag"
+        input = "a"
+        tau_s = 0.1
+        [[block]]
+        name = "c"
+        type = "lag"
+        input = "b"
+        tau_s = 0.1
+        "#,
+    )
+    .unwrap();
+    let freqs = linear::logspace(0.01, 100.0, 20);
+    let t = m.bode("u", "c", &Default::default(), &freqs).unwrap();
+    for p in &t {
+        let w = 2.0 * std::f64::consts::PI * p.freq_hz;
+        assert!((p.phase_deg + 3.0 * (w / 10.0).atan().to_degrees()).abs() < 1e-9);
+        assert!((p.mag_db + 30.0 * (1.0 + (w / 10.0).powi(2)).log10()).abs() < 1e-9);
+    }
+    assert!(t.last().unwrap().phase_deg < -260.0);
 }

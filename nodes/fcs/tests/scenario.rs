@@ -1,5 +1,6 @@
 //! The F-16 law in a scenario, run by lockstep::InProcess, and every diagram file
 //! under configs/ loads.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use lockstep::{InProcess, Scenario, Sink};
 use msgs::Payload;

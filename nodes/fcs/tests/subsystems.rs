@@ -1,4 +1,5 @@
 //! Subsystems (the paper's MACROs): one definition, many instances, nesting.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod util;
 use util::{library_path, run};
