@@ -186,3 +186,44 @@ fn units_that_disagree() {
         &["block 'gyro'", "inputs.rigid", "'rad/s'", "'deg/s'"],
     );
 }
+
+#[test]
+fn module_ports_name_the_message_field() {
+    expect(
+        "[[input]]\nport = \"pilot\"\nkind = \"PilotCommand\"\nfields = { roll_rate_cmd_rad_s = \"p\" }\n",
+        &["input[0].kind", "unknown message kind 'PilotCommand'"],
+    );
+    expect(
+        "[[input]]\nport = \"pilot\"\nkind = \"PilotCommands\"\nfields = { roll_rate_rad_s = \"p\" }\n",
+        &["input[0].fields.roll_rate_rad_s", "PilotCommands has no field 'roll_rate_rad_s'"],
+    );
+    expect(
+        &format!("{}\n[[output]]\nport = \"c\"\nkind = \"ControlInputs\"\nfields = {{ elevator_rad = \"u\", aileron_rad = \"u\", rudder_rad = \"u\" }}\n", out()),
+        &["output[1].fields.throttle", "field 'throttle' of ControlInputs is not fed"],
+    );
+    // A signal with a stated unit into a field whose name states another.
+    expect(
+        &format!("{}\n[[block]]\nname = \"d\"\ntype = \"constant\"\nvalue = 1.0\nunit = \"deg\"\n[[output]]\nport = \"c\"\nkind = \"ControlInputs\"\nfields = {{ elevator_rad = \"d\", aileron_rad = \"u\", rudder_rad = \"u\", throttle = \"u\" }}\n", out()),
+        &["output[1].fields.elevator_rad", "'d' is in 'deg', the field needs 'rad'"],
+    );
+}
+
+#[test]
+fn sample_period_not_a_multiple_of_the_step() {
+    // Found at the first step boundary (the step is not known before the run).
+    let m = util::load(&format!(
+        "{}\n[[block]]\nname = \"h\"\ntype = \"zero_order_hold\"\ninput = \"u\"\nsample_period_s = 0.015\n",
+        out()
+    ))
+    .unwrap();
+    let mut p = lockstep::Participant::new("fcs", Box::new(m), 0.0, 0.01, 10).unwrap();
+    let e = p.advance(&mut Vec::new()).unwrap_err().to_string();
+    for part in [
+        "diagram.toml",
+        "block 'h'",
+        "sample_period_s = 0.015",
+        "not a whole multiple of the step dt = 0.01",
+    ] {
+        assert!(e.contains(part), "'{part}' not in: {e}");
+    }
+}

@@ -97,10 +97,7 @@ fn second_order_step_complex_and_real_poles() {
     //   y = 1 - exp(-zeta wn t)/sqrt(1-zeta^2) sin(wd t + acos zeta), wd = wn sqrt(1-zeta^2).
     // Real poles: wn = 20, zeta = 2: p1,2 = -wn (zeta -+ sqrt(zeta^2-1)),
     //   y = 1 + (p2 e^{p1 t} - p1 e^{p2 t}) / (p1 - p2).
-    // Fastest pole magnitude: 20 rad/s (complex), 74.6 rad/s (real); h = 1 ms, 1000 steps:
-    // bounds 1000 * 0.02^5/120 = 2.7e-8 and 1000 * 0.0746^5/120 = 1.9e-5 (the fast real
-    // pole has decayed after a few of its time constants, so the true error is far
-    // smaller; the assertion uses 1e-7 for both, below both bounds... see below).
+    // Tolerance: see the bound worked out below the run.
     let y = run(
         r#"
         [[output]]
@@ -132,10 +129,12 @@ fn second_order_step_complex_and_real_poles() {
     let z2 = 2.0f64;
     let p1 = -wn * (z2 - (z2 * z2 - 1.0).sqrt());
     let p2 = -wn * (z2 + (z2 * z2 - 1.0).sqrt());
-    // The fast real pole's error is bounded by its own decay: the local error at step
-    // k is |p2 h|^5/120 * exp(p2 t_k) times its residue (|p1/(p1-p2)| = 0.072), which
-    // sums to 0.072 * 2e-8 / (1 - exp(p2 h)) = 2e-8; the slow pole adds 1000*(5.4e-3)^5/120
-    // = 3.8e-11. Complex: 2.7e-8. Tolerance 5e-8 for both.
+    // RK4 bound at h = 1 ms over 1000 steps. Complex pair, |lambda| = 20 1/s:
+    // 1000 * 0.02^5 / 120 = 2.7e-8. Real poles -5.36 and -74.6 1/s: the fast mode has
+    // |lambda h| = 0.0746, local error 0.0746^5/120 = 1.9e-8 per step times its residue
+    // |p1/(p1 - p2)| = 0.077, and it decays, so its errors sum to at most
+    // 0.077 * 1.9e-8 / (1 - exp(-0.0746)) = 2.0e-8; the slow mode adds
+    // 1000 * 0.00536^5/120 = 3.7e-11. Tolerance 5e-8 for both.
     assert!(rk4_bound(0.02, 1000.0) < 5e-8);
     for (k, v) in y.iter().enumerate() {
         let t = k as f64 * 1e-3;
@@ -206,8 +205,8 @@ fn integrator_ramp_limits_and_anti_windup() {
         );
         assert!(v[1] <= 1.0);
     }
-    // Without anti-windup the output would stay at 1 until t = 1.0005 + 0.5*(2t-1)/2...;
-    // here it has fallen below 1 within one step of the switch.
+    // Without anti-windup the state would have wound up to 2.001 by the switch and the
+    // output would stay at 1 for another 0.5 s; here it falls within two steps.
     assert!(y[1002][1] < 1.0 - 1e-3);
 }
 
@@ -358,7 +357,6 @@ fn hysteresis_and_backlash_loops() {
         // Continuous play operator of a sine from y(0) = 0: first engagement at
         // u = 0.2 rising; cycle phase in [0, 1).
         let ph = t.fract();
-        let s = |x: f64| (2.0 * std::f64::consts::PI * x).sin();
         let play = if t < 0.25 {
             (u - 0.2).max(0.0)
         } else if ph < 0.25 {
@@ -369,7 +367,6 @@ fn hysteresis_and_backlash_loops() {
         } else {
             (u - 0.2).max(-0.8)
         };
-        let _ = s;
         assert!(
             (v[2] - play).abs() < 2e-5,
             "backlash t {t}: {} vs {play}",

@@ -300,3 +300,42 @@ fn closed_loop_roll_rate_step_follows_the_linear_model() {
         rise(&sim_p)
     );
 }
+
+#[test]
+fn pitch_gain_schedules_at_15000_ft() {
+    // fcs_and_modes.md 3.1 (D): at 15,000 ft K_q = 0.32 at both Mach numbers,
+    // K_n = 0.527 at M 0.98 (qbar 38.44 kPa) and 0.637 at M 0.90 (32.42 kPa). The path
+    // e0 -> e carries 1.5 K_n, and q_wo -> kq_q carries K_q. Given to 3 digits:
+    // tolerance 5e-4.
+    let m = f16();
+    for (qbar, kn) in [(38440.0, 0.527), (32420.0, 0.637)] {
+        let (g, ph) = bode(&m, "pitch/e0", "pitch/e", &[("qbar", qbar)], 1.0);
+        assert!(
+            (g / 1.5 - kn).abs() <= 5e-4 && ph.abs() < 1e-12,
+            "K_n at {qbar} Pa: {}",
+            g / 1.5
+        );
+        let (g, _) = bode(&m, "pitch/q_wo", "pitch/kq_q", &[("qbar", qbar)], 1.0);
+        assert!((g - 0.32).abs() <= 5e-4, "K_q at {qbar} Pa: {g}");
+    }
+}
+
+#[test]
+fn axis_signs_follow_stevens_and_lewis() {
+    // Stevens & Lewis (msgs::ControlInputs): elevator TE down positive (nose down),
+    // aileron positive rolls left, rudder positive yaws left. So at low frequency a pull
+    // (nz_cmd > 0) must give a negative elevator command, a roll-rate command to the
+    // right a negative aileron, a nose-right yaw rate a positive rudder (damping), and
+    // a right roll rate sensed in roll a positive aileron (feedback). Checked as the
+    // sign of the real part of each path's response at 0.1 Hz, within the bandwidth.
+    let m = f16();
+    let op = [("qbar", 38440.0)];
+    let re = |from: &str, to: &str| {
+        let (g, ph) = bode(&m, from, to, &op, 0.1);
+        g * ph.to_radians().cos()
+    };
+    assert!(re("nz_cmd", "pitch.dh_cmd") < 0.0);
+    assert!(re("p_cmd", "roll.da_cmd") < 0.0);
+    assert!(re("p", "roll.da_cmd") > 0.0);
+    assert!(re("r", "yaw.dr_cmd") > 0.0);
+}

@@ -38,8 +38,8 @@ fn f16_open_loop_roll_step_in_process() {
     // Analytic: da(t) = -K_p c [1 - (b e^{-a t} - a e^{-b t})/(b - a)] deg, with
     // c = 10 deg/s, K_p = 0.12, prefilter a = 10 1/s, actuator b = 20.2 1/s (no limit
     // reached: initial actuator rate 20.2 * 1.2 = 24 deg/s < 80). RK4 bound at h = 1 ms
-    // over 2000 steps: 2000 (0.0202)^5/120 = 5.6e-8 of 1.2 deg: tolerance 1e-9 rad
-    // (1.2 deg * 5.6e-8 = 1.2e-9 rad ... the bound holds for the slow decay; use 2e-9).
+    // over 2000 steps: 2000 (0.0202)^5/120 = 5.6e-8 of 1.2 deg = 0.0209 rad, i.e.
+    // 1.2e-9 rad: tolerance 2e-9 rad.
     let s = Scenario::load(
         &root().join("configs/scenarios/fcs_f16_open_loop.toml"),
         &[fcs::DISCIPLINE],
