@@ -93,8 +93,7 @@ pub fn wait_timeout(child: &mut Child, timeout: Duration) -> ExitStatus {
 pub fn asesim_run(scenario: &Path, out: &Path, extra: &[&str], timeout: Duration) -> Ran {
     let mut c = Command::new(bin("asesim"));
     c.arg("run").arg(scenario).arg("--out").arg(out).args(extra);
-    let r = run_with_timeout(c, timeout);
-    r
+    run_with_timeout(c, timeout)
 }
 
 /// One recorded message.

@@ -350,15 +350,14 @@ impl Participant {
             1 | 2 => {
                 let f = 0.5 * h;
                 let k = &self.k[usize::from(self.stage - 1)];
-                for i in 0..self.xs.len() {
-                    self.xs[i] = self.x0[i] + f * k[i];
+                for ((x, &x0), &k) in self.xs.iter_mut().zip(&self.x0).zip(k) {
+                    *x = x0 + f * k;
                 }
                 self.stage += 1;
             }
             3 => {
-                let k = &self.k[2];
-                for i in 0..self.xs.len() {
-                    self.xs[i] = self.x0[i] + h * k[i];
+                for ((x, &x0), &k) in self.xs.iter_mut().zip(&self.x0).zip(&self.k[2]) {
+                    *x = x0 + h * k;
                 }
                 self.stage = 4;
             }

@@ -507,10 +507,10 @@ fn feedthrough_depth(nodes: &[NodeInfo]) -> Result<usize, String> {
         Ok(l)
     }
     let mut depth = 0;
-    for v in 0..names.len() {
+    for (v, &used) in consumed.iter().enumerate() {
         let mut path = Vec::new();
         let l = visit(v, &preds, &mut colour, &mut level, &mut path, &names)?;
-        if consumed[v] {
+        if used {
             depth = depth.max(l + 1);
         }
     }

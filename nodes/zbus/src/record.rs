@@ -38,7 +38,7 @@ pub fn run_recorder(
     ep.declare_alive()?;
     ep.start_heartbeat()?;
 
-    let result = serve(&mut ep, &mut rec, &mut hello, &run_id.to_owned());
+    let result = serve(&mut ep, &mut rec, &mut hello, run_id);
     let ending = match &result {
         Ok(()) => Ending::Complete,
         Err(e) => Ending::Aborted(format!("{e:#}")),
@@ -92,7 +92,7 @@ fn wait_for_end(ep: &mut Endpoint) {
     }
 }
 
-fn serve(ep: &mut Endpoint, rec: &mut Recorder, hello: &mut Hello, run: &String) -> Result<()> {
+fn serve(ep: &mut Endpoint, rec: &mut Recorder, hello: &mut Hello, run: &str) -> Result<()> {
     let mut started = false;
     let mut coordinator_seen = false;
     loop {
