@@ -43,6 +43,8 @@ struct InPort {
     kind: PayloadKind,
     /// (field path, slot).
     fields: Vec<(String, usize)>,
+    /// The same, parsed.
+    paths: Vec<(Vec<crate::fields::Seg>, usize)>,
 }
 
 #[derive(Debug, Clone)]
@@ -837,6 +839,7 @@ fn in_port(
     }
     let have = kind_fields(kind);
     let mut fields = Vec::new();
+    let mut paths = Vec::new();
     for field in inp.fields.keys() {
         let top = field.split(['[', '.']).next().unwrap_or(field);
         if !have.iter().any(|h| h == top) {
@@ -851,6 +854,15 @@ fn in_port(
                 ),
             ));
         }
+        let Some(path) = crate::fields::parse_path(field) else {
+            return Err(FcsError::new(
+                file,
+                "",
+                format!("input[{i}].fields.{field}"),
+                "not a field path (name, name[i] or name.sub)",
+            ));
+        };
+        paths.push((path, nb + *next));
         fields.push((field.clone(), nb + *next));
         *next += 1;
     }
@@ -858,6 +870,7 @@ fn in_port(
         name: inp.port.clone(),
         kind,
         fields,
+        paths,
     })
 }
 
@@ -907,14 +920,11 @@ fn read_fields(port: &InPort, p: &Payload, sig: &mut [f64]) -> Result<(), Module
             }
         }
         _ => {
-            // Generic and slow (through the JSON form); fine for a few messages a stage.
-            let all = p.numeric_fields();
-            for (f, s) in &port.fields {
-                sig[*s] = all
-                    .iter()
-                    .find(|(n, _)| n == f)
-                    .map(|(_, v)| *v)
-                    .ok_or_else(|| missing(f))?;
+            // Any other kind: walk the message once for the wanted leaves.
+            let mut found = vec![false; port.paths.len()];
+            crate::fields::extract(p, &port.paths, sig, &mut found);
+            if let Some(i) = found.iter().position(|f| !f) {
+                return Err(missing(&port.fields[i].0));
             }
         }
     }

@@ -159,6 +159,7 @@ mod config;
 mod diagram;
 mod error;
 pub mod expr;
+pub mod fields;
 pub mod linear;
 pub mod table;
 

@@ -83,3 +83,101 @@ fn every_fcs_config_loads() {
     }
     assert!(n >= 5);
 }
+
+#[test]
+fn any_message_kind_in_and_out() {
+    // One diagram builds a Gust (a kind with an array field, through the generic
+    // output path), another reads its element [2] (through the field walker) into a lag
+    // 1/(0.1 s + 1): w(t) = 3 (1 - exp(-t/0.1)). RK4 bound at h = 10 ms over 100
+    // steps: 100 * 0.1^5/120 = 8.3e-6 times 3: tolerance 2.5e-5.
+    let dir = std::env::temp_dir().join(format!("fcs-any-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(
+        dir.join("src.toml"),
+        r#"
+        [[output]]
+        port = "gust"
+        kind = "Gust"
+        fields = { "wind_ned_m_s[0]" = "zero", "wind_ned_m_s[1]" = "zero", "wind_ned_m_s[2]" = "w" }
+        [[block]]
+        name = "zero"
+        type = "constant"
+        value = 0.0
+        [[block]]
+        name = "w"
+        type = "constant"
+        value = 3.0
+        "#,
+    )
+    .unwrap();
+    std::fs::write(
+        dir.join("dst.toml"),
+        r#"
+        [[input]]
+        port = "gust"
+        kind = "Gust"
+        fields = { "wind_ned_m_s[2]" = "w_down" }
+        [[output]]
+        port = "s"
+        kind = "FcsSignals"
+        signals = ["f"]
+        [[block]]
+        name = "f"
+        type = "lag"
+        input = "w_down"
+        tau_s = 0.1
+        "#,
+    )
+    .unwrap();
+    let scen = dir.join("s.toml");
+    std::fs::write(
+        &scen,
+        r#"
+        [run]
+        name = "any"
+        dt_s = 0.01
+        t_end_s = 1.0
+        [[node]]
+        name = "src"
+        discipline = "fcs"
+        module = "diagram"
+        [node.params]
+        diagram = "src.toml"
+        [[node]]
+        name = "dst"
+        discipline = "fcs"
+        module = "diagram"
+        inputs = { gust = "src/gust" }
+        [node.params]
+        diagram = "dst.toml"
+        "#,
+    )
+    .unwrap();
+    let s = Scenario::load(&scen, &[fcs::DISCIPLINE]).unwrap_or_else(|e| panic!("{e}"));
+    struct Keep(Vec<f64>);
+    impl Sink for Keep {
+        fn message(
+            &mut self,
+            node: usize,
+            _: usize,
+            _: u64,
+            stage: u8,
+            p: &Payload,
+        ) -> Result<(), String> {
+            if let (1, 1, Payload::FcsSignals(v)) = (node, stage, p) {
+                self.0.push(v.values[0]);
+            }
+            Ok(())
+        }
+    }
+    let mut k = Keep(Vec::new());
+    InProcess::new(&s).unwrap().run(&mut k).unwrap();
+    assert_eq!(k.0.len(), 101);
+    for (i, v) in k.0.iter().enumerate() {
+        let t = i as f64 * 0.01;
+        assert!(
+            (v - 3.0 * (1.0 - (-t / 0.1).exp())).abs() < 2.5e-5,
+            "t {t}: {v}"
+        );
+    }
+}
