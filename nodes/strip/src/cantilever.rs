@@ -171,6 +171,7 @@ impl UniformWing {
             strips: self.strips(nb, nt, n_strips).1,
             model,
             rho_kg_m3,
+            stores: Vec::new(),
         }
     }
 }

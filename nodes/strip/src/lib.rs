@@ -158,6 +158,20 @@ pub struct TipStore {
     pub arm_ahead_m: f64,
 }
 
+impl TipStore {
+    /// The store's normal force and moment about its strip's reference axis.
+    pub fn loads(&self, rho_kg_m3: f64, u_m_s: f64, m: &Motion) -> (f64, f64) {
+        theory::store_loads(
+            rho_kg_m3,
+            u_m_s,
+            self.normal_force_slope_per_rad,
+            self.reference_area_m2,
+            self.arm_ahead_m,
+            m,
+        )
+    }
+}
+
 /// The strip-theory aerodynamics module.
 #[derive(Debug, Clone)]
 pub struct StripAero {
@@ -282,6 +296,10 @@ impl StripAero {
         self.u
     }
 
+    pub fn tip_store(&self) -> Option<TipStore> {
+        self.store
+    }
+
     fn motion_of(&self, m: &StripMotion) -> Result<Vec<Motion>, ModuleError> {
         let n = self.sections.len();
         for (name, v) in [
@@ -349,20 +367,9 @@ impl StripAero {
             let l = theory::loads(self.model, s, self.rho, self.u, m, &z[nl * i..nl * (i + 1)]);
             let (mut lift, mut moment) = (l.lift_n, l.moment_n_m);
             if let Some(st) = self.store.as_ref().filter(|st| st.strip == i) {
-                let alpha = if self.u > 0.0 {
-                    m.theta_rad - m.h_rate_m_s / self.u
-                } else {
-                    0.0
-                };
-                let nf = 0.5
-                    * self.rho
-                    * self.u
-                    * self.u
-                    * st.reference_area_m2
-                    * st.normal_force_slope_per_rad
-                    * alpha;
+                let (nf, nm) = st.loads(self.rho, self.u, m);
                 lift += nf;
-                moment += nf * st.arm_ahead_m;
+                moment += nm;
             }
             out.lift_n.push(lift);
             out.moment_n_m.push(moment);

@@ -10,6 +10,7 @@
 
 use crate::theodorsen::harmonic_loads;
 use crate::theory::{lag_rates, loads, AeroModel, Motion, Section};
+use crate::TipStore;
 use nalgebra::{Complex, DMatrix, DVector};
 
 /// The structure in generalized coordinates.
@@ -81,6 +82,8 @@ pub struct System {
     pub strips: Vec<StripShape>,
     pub model: AeroModel,
     pub rho_kg_m3: f64,
+    /// Stores' own normal forces (quasi-steady) on their strips.
+    pub stores: Vec<TipStore>,
 }
 
 /// A flutter (or divergence) point.
@@ -120,7 +123,14 @@ impl System {
                 .collect(),
             model,
             rho_kg_m3,
+            stores: Vec::new(),
         }
+    }
+
+    /// The system with a store's normal force added on its strip.
+    pub fn with_store(mut self, store: TipStore) -> Self {
+        self.stores.push(store);
+        self
     }
 
     fn n(&self) -> usize {
@@ -204,8 +214,14 @@ impl System {
                 }
                 let z: Vec<f64> = (0..nl).map(|j| x[2 * n + nl * k + j]).collect();
                 let l = loads(self.model, &st.section, self.rho_kg_m3, u_m_s, &m, &z);
+                let (mut lift, mut moment) = (l.lift_n, l.moment_n_m);
+                for store in self.stores.iter().filter(|s| s.strip == k) {
+                    let (nf, nm) = store.loads(self.rho_kg_m3, u_m_s, &m);
+                    lift += nf;
+                    moment += nm;
+                }
                 for i in 0..n {
-                    g[i] += st.plunge[i] * l.lift_n + st.twist[i] * l.moment_n_m;
+                    g[i] += st.plunge[i] * lift + st.twist[i] * moment;
                 }
                 if nl > 0 {
                     let mut dz = [0.0; 2];
@@ -395,9 +411,9 @@ impl System {
                 w * s.damping[(i, j)],
             )
         });
-        for st in &self.strips {
+        for (k, st) in self.strips.iter().enumerate() {
             for j in 0..n {
-                let (l, m) = harmonic_loads(
+                let (mut l, mut m) = harmonic_loads(
                     &st.section,
                     self.rho_kg_m3,
                     u_m_s,
@@ -405,6 +421,21 @@ impl System {
                     Complex::new(st.plunge[j], 0.0),
                     Complex::new(st.twist[j], 0.0),
                 );
+                for store in self.stores.iter().filter(|s| s.strip == k) {
+                    // N = 1/2 rho S CN_alpha (U^2 theta - U i w h), quasi-steady.
+                    if u_m_s > 0.0 {
+                        let q = 0.5
+                            * self.rho_kg_m3
+                            * store.reference_area_m2
+                            * store.normal_force_slope_per_rad;
+                        let nf = Complex::new(
+                            q * u_m_s * u_m_s * st.twist[j],
+                            -q * u_m_s * w * st.plunge[j],
+                        );
+                        l += nf;
+                        m += nf * store.arm_ahead_m;
+                    }
+                }
                 for i in 0..n {
                     f[(i, j)] -= l * st.plunge[i] + m * st.twist[i];
                 }

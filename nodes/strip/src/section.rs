@@ -72,6 +72,7 @@ impl TypicalSection {
             }],
             model,
             rho_kg_m3: 1.0 / PI,
+            stores: Vec::new(),
         }
     }
 

@@ -153,6 +153,25 @@ pub fn loads(
     }
 }
 
+/// A store's own normal force (up) and its moment (nose up) about the strip's reference
+/// axis, quasi-steady: `N = 1/2 rho U^2 S CN_alpha (theta - h'/U)`, acting `arm_ahead_m`
+/// ahead of the axis. Zero at U = 0.
+pub fn store_loads(
+    rho_kg_m3: f64,
+    u_m_s: f64,
+    cn_alpha_per_rad: f64,
+    area_m2: f64,
+    arm_ahead_m: f64,
+    m: &Motion,
+) -> (f64, f64) {
+    if u_m_s <= 0.0 {
+        return (0.0, 0.0);
+    }
+    let alpha = m.theta_rad - m.h_rate_m_s / u_m_s;
+    let n = 0.5 * rho_kg_m3 * u_m_s * u_m_s * area_m2 * cn_alpha_per_rad * alpha;
+    (n, n * arm_ahead_m)
+}
+
 /// Wagner's function as R.T. Jones approximates it, phi(s), s = U t / b.
 pub fn wagner_jones(s: f64) -> f64 {
     1.0 - JONES_A[0] * (-JONES_B[0] * s).exp() - JONES_A[1] * (-JONES_B[1] * s).exp()

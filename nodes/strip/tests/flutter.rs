@@ -60,7 +60,7 @@ fn linear_of(s: &Scenario) -> System {
     let e = elastic::Elastic::from_node(&wing.config, dir).unwrap();
     let p = e.prepared();
     let a = StripAero::new(params::<StripParams>(&aero.config).unwrap()).unwrap();
-    System::from_modal(
+    let sys = System::from_modal(
         &p.generalized_mass_kg,
         &p.omega_rad_s,
         &p.zeta,
@@ -69,7 +69,11 @@ fn linear_of(s: &Scenario) -> System {
         a.sections(),
         a.model(),
         a.rho_kg_m3(),
-    )
+    );
+    match a.tip_store() {
+        Some(st) => sys.with_store(st),
+        None => sys,
+    }
 }
 
 /// Records the twist of one strip at every step boundary (stage 1).
@@ -330,4 +334,27 @@ fn goland_flutter_by_time_domain_bisection() {
     );
     assert!((uf - fe.speed_m_s).abs() < 5e-3 * fe.speed_m_s);
     assert!((w - fe.omega_rad_s).abs() < 5e-3 * fe.omega_rad_s);
+}
+
+const STORE: &str = "goland_tip_store_flutter.toml";
+
+#[test]
+fn goland_tip_store_flutter_by_time_domain_bisection() {
+    // The tip missile's mass (beam modes) and normal force (strip node): no published
+    // value for these made-up store data, so the time-domain flutter speed is checked
+    // against the eigenvalues of the same model, README: time-domain bisection 0.5 %.
+    let s = load(STORE, 120.0, None, None);
+    let lin = linear_of(&s);
+    assert_eq!(lin.stores.len(), 1);
+    let fe = lin.flutter(60.0, 250.0, 38).unwrap().unwrap();
+    eprintln!("Goland with tip store, eigenvalues: {fe:?}");
+    let (lo, hi) = (0.95 * fe.speed_m_s, 1.05 * fe.speed_m_s);
+    let uf = bisect(lo, hi, 5e-4, &|u| {
+        least_damped(STORE, u, 19, 8).damping_ratio < 0.0
+    });
+    eprintln!(
+        "time-domain U_F = {uf} ({:.2e})",
+        (uf - fe.speed_m_s) / fe.speed_m_s
+    );
+    assert!((uf - fe.speed_m_s).abs() < 5e-3 * fe.speed_m_s);
 }
