@@ -26,12 +26,14 @@
 //! model = "jones"            # "steady" | "quasi_steady" | "jones"
 //! rho_kg_m3 = 1.225
 //! speed_m_s = 120.0
-//! # either explicit strips ...
-//! [[node.params.strip]]
-//! y_m = 0.5                  # span station (documentation and checks only)
-//! semichord_m = 0.9144
-//! a = -0.34                  # reference (elastic) axis aft of mid-chord, semichords
-//! width_m = 1.0
+//! # the strips of the elastic node's modal file (one list for both nodes) ...
+//! modal_file = "../modal/goland_wing.toml"
+//! # ... or explicit strips ...
+//! # [[node.params.strip]]
+//! # y_m = 0.5                # span station (documentation and checks only)
+//! # semichord_m = 0.9144
+//! # a = -0.34                # reference (elastic) axis aft of mid-chord, semichords
+//! # width_m = 1.0
 //! # ... or `[node.params.uniform]` with span_m, count, semichord_m, a (strips of equal
 //! # width centred on their stations, from root_y_m).
 //! # A tip store's own normal force (quasi-steady, at the store), on one strip:
@@ -91,9 +93,10 @@ fn build(node: &NodeConfig, dir: &Path) -> Result<Box<dyn Module>, ModuleError> 
     }
 }
 
-/// Builds the strip module from a node's `[node.params]` ([`StripParams`]).
-pub fn build_strip(node: &NodeConfig, _dir: &Path) -> Result<Box<dyn Module>, ModuleError> {
-    Ok(Box::new(StripAero::new(params(node)?)?))
+/// Builds the strip module from a node's `[node.params]` ([`StripParams`]); `dir` is
+/// the scenario's folder, against which `modal_file` is resolved.
+pub fn build_strip(node: &NodeConfig, dir: &Path) -> Result<Box<dyn Module>, ModuleError> {
+    Ok(Box::new(StripAero::with_dir(params(node)?, dir)?))
 }
 
 fn two_pi() -> f64 {
@@ -111,10 +114,14 @@ pub struct StripParams {
     /// Section lift-curve slope, 1/rad (2 pi, thin-airfoil theory, if not given).
     #[serde(default = "two_pi")]
     pub lift_curve_slope_per_rad: f64,
-    /// Explicit strips, in the order of the elastic node's strips.
+    /// The strips of a modal data file (the elastic node's format; relative to the
+    /// scenario's folder), so that both nodes use one list of strips. Or:
+    #[serde(default)]
+    pub modal_file: Option<String>,
+    /// explicit strips, in the order of the elastic node's strips, or
     #[serde(default)]
     pub strip: Vec<StripGeometry>,
-    /// Equal strips instead of an explicit list.
+    /// equal strips.
     #[serde(default)]
     pub uniform: Option<UniformStrips>,
     #[serde(default)]
@@ -194,7 +201,13 @@ fn positive(name: &str, v: f64) -> Result<(), ModuleError> {
 }
 
 impl StripAero {
+    /// The module; a `modal_file` is resolved against the current folder.
     pub fn new(p: StripParams) -> Result<Self, ModuleError> {
+        Self::with_dir(p, Path::new("."))
+    }
+
+    /// The module, with a `modal_file` resolved against `dir`.
+    pub fn with_dir(p: StripParams, dir: &Path) -> Result<Self, ModuleError> {
         positive("rho_kg_m3", p.rho_kg_m3)?;
         if !(p.speed_m_s.is_finite() && p.speed_m_s >= 0.0) {
             return Err(ModuleError::new(format!(
@@ -203,19 +216,37 @@ impl StripAero {
             )));
         }
         positive("lift_curve_slope_per_rad", p.lift_curve_slope_per_rad)?;
-        let geoms: Vec<StripGeometry> = match (&p.uniform, p.strip.is_empty()) {
-            (Some(_), false) => {
-                return Err(ModuleError::new(
-                    "params: give either [[strip]] entries or [uniform], not both",
-                ))
+        let sources = usize::from(p.uniform.is_some())
+            + usize::from(!p.strip.is_empty())
+            + usize::from(p.modal_file.is_some());
+        if sources != 1 {
+            return Err(ModuleError::new(format!(
+                "params: give exactly one of modal_file, [[strip]] entries and [uniform] (got {sources})"
+            )));
+        }
+        let geoms: Vec<StripGeometry> = match (&p.uniform, &p.modal_file) {
+            (None, Some(f)) => {
+                let path = dir.join(f);
+                let data = elastic::ModalData::load(&path)
+                    .map_err(|e| ModuleError::new(format!("params.modal_file: {e}")))?;
+                if data.strips.is_empty() {
+                    return Err(ModuleError::new(format!(
+                        "params.modal_file: {} has no [[strip]] entries",
+                        path.display()
+                    )));
+                }
+                data.strips
+                    .iter()
+                    .map(|s| StripGeometry {
+                        y_m: s.span_station_m,
+                        semichord_m: s.semichord_m(),
+                        a: s.a(),
+                        width_m: s.width_m,
+                    })
+                    .collect()
             }
-            (None, true) => {
-                return Err(ModuleError::new(
-                    "params: no strips: give [[strip]] entries or [uniform]",
-                ))
-            }
-            (None, false) => p.strip.clone(),
-            (Some(u), true) => {
+            (None, None) => p.strip.clone(),
+            (Some(u), _) => {
                 positive("uniform.span_m", u.span_m)?;
                 if u.count == 0 {
                     return Err(ModuleError::new("params.uniform.count must be at least 1"));
@@ -453,7 +484,15 @@ mod tests {
     fn bad_params_are_named() {
         let base = "model = \"jones\"\nrho_kg_m3 = 1.2\nspeed_m_s = 10.0\n";
         let e = StripAero::new(params(base)).unwrap_err();
-        assert!(e.0.contains("no strips"), "{e}");
+        assert!(e.0.contains("exactly one of"), "{e}");
+        let e = StripAero::new(params(&format!(
+            "{base}modal_file = \"/nonexistent/modes.toml\"\n"
+        )))
+        .unwrap_err();
+        assert!(
+            e.0.contains("params.modal_file") && e.0.contains("/nonexistent/modes.toml"),
+            "{e}"
+        );
         let e = StripAero::new(params(&format!(
             "{base}[[strip]]\ny_m = 0\nsemichord_m = -1\na = 0\nwidth_m = 1\n"
         )))
@@ -465,6 +504,19 @@ mod tests {
         .unwrap_err();
         assert!(e.0.contains("tip_store.strip"), "{e}");
         assert!(toml::from_str::<StripParams>(&format!("{base}speed = 3\n")).is_err());
+    }
+
+    #[test]
+    fn strips_from_the_modal_file() {
+        // configs/modal/typical_section.toml: chord 2 m, leading edge at 0, elastic
+        // axis at 0.8 m: b = 1 m, a = 0.8/1 - 1 = -0.2 (exact in binary to 1e-15).
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/scenarios");
+        let p = params("model = \"jones\"\nrho_kg_m3 = 1.2\nspeed_m_s = 10.0\nmodal_file = \"../modal/typical_section.toml\"\n");
+        let m = StripAero::with_dir(p, &dir).unwrap();
+        assert_eq!(m.sections().len(), 1);
+        assert!((m.sections()[0].b_m - 1.0).abs() < 1e-15);
+        assert!((m.sections()[0].a - -0.2).abs() < 1e-15);
+        assert!((m.sections()[0].width_m - 1.0).abs() < 1e-15);
     }
 
     #[test]

@@ -59,7 +59,7 @@ fn linear_of(s: &Scenario) -> System {
         .unwrap();
     let e = elastic::Elastic::from_node(&wing.config, dir).unwrap();
     let p = e.prepared();
-    let a = StripAero::new(params::<StripParams>(&aero.config).unwrap()).unwrap();
+    let a = StripAero::with_dir(params::<StripParams>(&aero.config).unwrap(), dir).unwrap();
     let sys = System::from_modal(
         &p.generalized_mass_kg,
         &p.omega_rad_s,
