@@ -358,3 +358,35 @@ fn goland_tip_store_flutter_by_time_domain_bisection() {
     );
     assert!((uf - fe.speed_m_s).abs() < 5e-3 * fe.speed_m_s);
 }
+
+#[test]
+fn strip_count_mismatch_is_reported_with_node_and_step() {
+    // Bad input: the strip node configured with 19 strips against the elastic node's 20
+    // (goland_flutter.toml with [uniform] count = 19): the run stops at step 0 with an
+    // error naming the node and both counts.
+    let path = scenario_path(GOLAND);
+    let (mut file, text): (ScenarioFile, String) = load_toml(&path).unwrap();
+    let aero = file
+        .node
+        .iter_mut()
+        .find(|n| n.discipline == "strip")
+        .unwrap();
+    aero.params.remove("modal_file");
+    let uniform: toml::Table =
+        toml::from_str("span_m = 6.096\ncount = 19\nsemichord_m = 0.9144\na = -0.34\n").unwrap();
+    aero.params
+        .insert("uniform".into(), toml::Value::Table(uniform));
+    let s =
+        Scenario::from_file(&path, text, file, &[strip::DISCIPLINE, elastic::DISCIPLINE]).unwrap();
+    let e = InProcess::new(&s)
+        .unwrap()
+        .run(&mut lockstep::NullSink)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("aero")
+            && e.contains("step 0")
+            && e.contains("has 20 strips, this module has 19"),
+        "{e}"
+    );
+}
