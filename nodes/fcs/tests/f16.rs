@@ -96,14 +96,20 @@ fn element_responses_match_the_loop_budget_table() {
 /// (positive aileron rolls left, Stevens & Lewis), rate gyro 50/(s+50), K_p = 0.12,
 /// the flaperon actuators. `m` is the plant input, a copy of da_rad, so that the loop
 /// can be opened there.
-fn roll_loop(extra_params: &str) -> FcsModule {
+fn roll_loop() -> (FcsModule, PathBuf) {
+    static N: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let n = N.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
     let text = format!(
         r#"
         include = ["{lib}", "{roll}"]
         [params]
         use_fp = 0.0
-        {extra_params}
+        use_servo = 0.0
+        servo_wn = 52.0
+        servo_zeta = 0.7
+        lda = 111.0
+        cmd = 10.0
         [[output]]
         port = "s"
         kind = "FcsSignals"
@@ -111,7 +117,7 @@ fn roll_loop(extra_params: &str) -> FcsModule {
         [[block]]
         name = "p_cmd_deg"
         type = "step"
-        value = 10.0
+        value = "cmd"
         unit = "deg/s"
         [[block]]
         name = "qbar"
@@ -137,7 +143,7 @@ fn roll_loop(extra_params: &str) -> FcsModule {
         name = "roll"
         type = "f16_roll"
         inputs = {{ p_cmd = "p_cmd_deg", p_meas = "p_deg", qbar = "qbar" }}
-        params = {{ use_fp = "use_fp" }}
+        params = {{ use_fp = "use_fp", use_servo = "use_servo", servo_wn_rad_s = "servo_wn", servo_zeta = "servo_zeta" }}
         [[block]]
         name = "da_rad"
         type = "gain"
@@ -153,22 +159,19 @@ fn roll_loop(extra_params: &str) -> FcsModule {
         name = "p"
         type = "transfer_function"
         input = "m"
-        num = [-111.0]
+        num = ["-lda"]
         den = [1.0, 4.78]
         unit = "rad/s"
         "#,
         lib = root.join("configs/fcs/library.toml").display(),
         roll = root.join("configs/aircraft/f16/fcs/roll.toml").display(),
     );
-    let dir = std::env::temp_dir().join(format!(
-        "fcs-f16-{}-{}",
-        std::process::id(),
-        extra_params.len()
-    ));
+    let dir = std::env::temp_dir().join(format!("fcs-f16-{}-{n}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("roll_loop.toml");
     std::fs::write(&path, text).unwrap();
-    FcsModule::load(&path, &Default::default()).unwrap_or_else(|e| panic!("{e}"))
+    let m = FcsModule::load(&path, &Default::default()).unwrap_or_else(|e| panic!("{e}"));
+    (m, path)
 }
 
 /// The loop transfer L = -(da_rad / m) with the loop opened at m, at `f` Hz.
@@ -197,21 +200,56 @@ fn crossing(m: &FcsModule, mut lo: f64, mut hi: f64) -> (f64, f64) {
 
 #[test]
 fn roll_loop_phase_crossover_matches_the_loop_budget() {
-    // fcs_and_modes.md 2.4 (D): "sensor + actuator": -180 deg at 5.84 Hz, |L| = 0.140;
-    // "+ F_p": 16.7 Hz, |L| = 0.041. Given to 3 digits: tolerances half a unit of the
-    // last digit (0.005 Hz / 0.05 Hz, 5e-4).
-    let m = roll_loop("");
-    let (f, l) = crossing(&m, 3.0, 10.0);
-    assert!((f - 5.84).abs() <= 0.005, "crossing at {f} Hz");
-    assert!((l - 0.140).abs() <= 5e-4, "|L| = {l}");
-    let m = FcsModule::load(
-        &std::env::temp_dir().join(format!("fcs-f16-{}-0/roll_loop.toml", std::process::id())),
-        &[("use_fp".to_string(), 1.0)].into_iter().collect(),
-    )
-    .unwrap();
-    let (f, l) = crossing(&m, 10.0, 25.0);
-    assert!((f - 16.7).abs() <= 0.05, "crossing with F_p at {f} Hz");
-    assert!((l - 0.041).abs() <= 5e-4, "|L| with F_p = {l}");
+    // fcs_and_modes.md 2.4 (D), the -180 deg crossing of the rigid roll loop and |L|
+    // there, for each loop content. The table's crossings were evidently read off a
+    // 0.01 Hz grid (the exact crossings of its own formula are 3.354 Hz for "servo +
+    // F_p" and 3.703 Hz for "servo 70", listed as 3.36 and 3.71), so the tolerance is
+    // one grid step, 0.01 Hz (0.1 Hz for 16.7, given to 0.1), and in |L| the change of
+    // |L| over one step near the crossing, 0.002. Each crossing is searched in
+    // [lo, 2 lo] (the last number of the row), which holds only it.
+    let (_, path) = roll_loop();
+    // (parameters set, crossing Hz, its tolerance, |L|, search from Hz)
+    type Row<'a> = (&'a [(&'a str, f64)], f64, f64, f64, f64);
+    let rows: [Row; 6] = [
+        (&[], 5.84, 0.01, 0.140, 4.0),                   // sensor + actuator
+        (&[("use_fp", 1.0)], 16.7, 0.1, 0.041, 12.0),    // + F_p
+        (&[("use_servo", 1.0)], 3.34, 0.01, 0.392, 2.0), // + servo 52, 0.7
+        (
+            &[("use_servo", 1.0), ("use_fp", 1.0)],
+            3.36,
+            0.01,
+            0.302,
+            2.0,
+        ), // + servo + F_p
+        (
+            &[("use_servo", 1.0), ("servo_wn", 70.0)],
+            3.71,
+            0.01,
+            0.332,
+            2.0,
+        ), // + servo 70, 0.7
+        (
+            &[("use_servo", 1.0), ("servo_wn", 80.0), ("servo_zeta", 0.5)],
+            4.18,
+            0.01,
+            0.284,
+            3.0,
+        ), // + servo 80, 0.5
+    ];
+    for (set, f_ref, f_tol, l_ref, lo) in rows {
+        let set = set.iter().map(|(k, v)| (k.to_string(), *v)).collect();
+        let m = FcsModule::load(&path, &set).unwrap_or_else(|e| panic!("{e}"));
+        let (f, l) = crossing(&m, lo, 2.0 * lo);
+        eprintln!("{set:?}: -180 deg at {f:.4} Hz, |L| = {l:.4} (reference {f_ref} Hz, {l_ref})");
+        assert!(
+            (f - f_ref).abs() <= f_tol,
+            "{set:?}: crossing at {f} Hz, reference {f_ref}"
+        );
+        assert!(
+            (l - l_ref).abs() <= 2e-3,
+            "{set:?}: |L| = {l}, reference {l_ref}"
+        );
+    }
 }
 
 #[test]
@@ -223,7 +261,7 @@ fn closed_loop_roll_rate_step_follows_the_linear_model() {
     // so the only difference is RK4's: bound N |lambda_max h|^5 / 120 times the
     // steady rate. Steady state and 10-90 % rise time must agree (rise time to one
     // step, 1 ms).
-    let m = roll_loop("");
+    let (m, _) = roll_loop();
     let ss = m
         .path_state_space(
             "p_cmd_deg",
@@ -338,4 +376,65 @@ fn axis_signs_follow_stevens_and_lewis() {
     assert!(re("p_cmd", "roll.da_cmd") < 0.0);
     assert!(re("p", "roll.da_cmd") > 0.0);
     assert!(re("r", "yaw.dr_cmd") > 0.0);
+}
+
+/// Peak |p - p_end_mean| in the window [t0, t1) of a simulated p(t).
+fn envelope(p: &[f64], h: f64, t0: f64, t1: f64) -> f64 {
+    let (a, b) = ((t0 / h) as usize, (t1 / h) as usize);
+    let mean = p[a..b].iter().sum::<f64>() / (b - a) as f64;
+    p[a..b].iter().map(|v| (v - mean).abs()).fold(0.0, f64::max)
+}
+
+#[test]
+fn roll_loop_neutral_stability_in_the_time_domain() {
+    // fcs_and_modes.md 2.4 (D): with the command servo (52 rad/s, 0.7) the rigid roll
+    // loop is neutrally stable when C_l_delta (here L_da) is multiplied by 2.6, at the
+    // -180 deg crossing, 3.34 Hz. The factor is given to 2 digits (+-0.05, 2 %): flown
+    // in the time domain through the RK4 stages at h = 1 ms, the loop with 0.95 x 2.6
+    // must decay and with 1.05 x 2.6 grow (oscillation envelope over [2, 3) s vs
+    // [3, 4) s), and the growing oscillation's period must be that of 3.34 Hz to within
+    // the shift of the closed-loop poles off the crossing (checked to 0.1 Hz). A small
+    // command (0.01 deg/s) keeps every limit inactive.
+    let h = 1e-3;
+    let steps = 4000u64;
+    let (_, path) = roll_loop();
+    let fly = |factor: f64| -> Vec<f64> {
+        let set = [("use_servo", 1.0), ("lda", 111.0 * factor), ("cmd", 0.01)]
+            .iter()
+            .map(|(k, v)| (k.to_string(), *v))
+            .collect();
+        let m = FcsModule::load(&path, &set).unwrap_or_else(|e| panic!("{e}"));
+        let mut p = lockstep::Participant::new("roll", Box::new(m), 0.0, h, steps).unwrap();
+        let mut out = Vec::new();
+        assert_eq!(p.advance(&mut out).unwrap(), lockstep::Progress::Finished);
+        out.iter()
+            .filter(|o| o.stage == 1)
+            .map(|o| match &o.payload {
+                msgs::Payload::FcsSignals(s) => s.values[0],
+                _ => unreachable!(),
+            })
+            .collect()
+    };
+    let stable = fly(0.95 * 2.6);
+    let unstable = fly(1.05 * 2.6);
+    let (s1, s2) = (
+        envelope(&stable, h, 2.0, 3.0),
+        envelope(&stable, h, 3.0, 4.0),
+    );
+    let (u1, u2) = (
+        envelope(&unstable, h, 2.0, 3.0),
+        envelope(&unstable, h, 3.0, 4.0),
+    );
+    eprintln!("envelopes: 0.95 x 2.6: {s1:e} -> {s2:e}; 1.05 x 2.6: {u1:e} -> {u2:e}");
+    assert!(s2 < s1, "0.95 x 2.6 should decay");
+    assert!(u2 > u1, "1.05 x 2.6 should grow");
+    // Frequency from the upward zero crossings of p - mean over [2, 4) s.
+    let w = &unstable[2000..4000];
+    let mean = w.iter().sum::<f64>() / w.len() as f64;
+    let ups: Vec<usize> = (1..w.len())
+        .filter(|&i| w[i - 1] < mean && w[i] >= mean)
+        .collect();
+    let f = (ups.len() - 1) as f64 / ((ups[ups.len() - 1] - ups[0]) as f64 * h);
+    eprintln!("oscillation at {f:.3} Hz");
+    assert!((f - 3.34).abs() < 0.1, "oscillation at {f} Hz");
 }
