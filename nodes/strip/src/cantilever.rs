@@ -68,8 +68,8 @@ impl UniformWing {
         }
     }
 
-    /// Bending mode `i` (0-based) and its second derivative at `y`, per unit tip value
-    /// scaling of the classical form (phi(L) = 2 in magnitude).
+    /// Bending mode `i` (0-based) and its second derivative at `y`, in the classical
+    /// normalization (|phi(L)| = 2, mean square over the span = 1).
     pub fn bending(&self, i: usize, y_m: f64) -> (f64, f64) {
         let l = self.span_m;
         let b = CANTILEVER_BETA[i];

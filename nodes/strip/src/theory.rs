@@ -3,8 +3,8 @@
 //! positive nose up, lift positive up, moment about the elastic (reference) axis
 //! positive nose up.
 //!
-//! With h_down = -h the loads are Theodorsen's (Bisplinghoff, Ashley & Halfman 5-6;
-//! Hodges & Pierce eq. 5.X, `typical_section.toml` `[equations]`):
+//! With h_down = -h the loads are Theodorsen's (NACA Report 496, 1935; in the notation of
+//! Hodges & Pierce ch. 5 and of `typical_section.toml` `[equations]`):
 //!
 //! ```text
 //! w    = -h' + U theta + b (1/2 - a) theta'                 downwash at 3/4 chord
@@ -89,7 +89,8 @@ pub struct Loads {
     pub moment_per_theta_accel_kg_m2: f64,
 }
 
-/// Downwash at the three-quarter chord, positive down relative to the airfoil, m/s.
+/// The air's velocity normal to the airfoil at the three-quarter chord, relative to it,
+/// positive as a positive angle of attack gives it (U theta), m/s.
 pub fn downwash(s: &Section, u_m_s: f64, m: &Motion) -> f64 {
     -m.h_rate_m_s + u_m_s * m.theta_rad + s.b_m * (0.5 - s.a) * m.theta_rate_rad_s
 }
