@@ -101,8 +101,9 @@ fn recording_has_schemas_metadata_and_the_exact_final_state() {
     assert_eq!(m[0].log_time, 0);
     assert_eq!(m[100].log_time, 1_000_000_000);
     assert_eq!(m.last().unwrap().log_time, 20_000_000_000);
-    // Final state against the matrix exponential: RK4 at dt = 0.01 s is within 1e-7
-    // of it (see tests/oscillator.rs).
+    // Final state against the matrix exponential. Tolerance: twice RK4's leading phase
+    // error (omega dt)^4 omega t / 120 = 1.2e-7 for the faster mode (2.345 rad/s) at
+    // dt = 0.01 s, t = 20 s (see tests/oscillator.rs).
     let s = lockstep::Scenario::load(
         &root().join("configs/scenarios/oscillator.toml"),
         asesim_nodes::DISCIPLINES,

@@ -30,11 +30,12 @@ fn error_at_end(dt_s: f64) -> f64 {
 
 #[test]
 fn matches_the_exact_solution() {
-    // dt = 0.01 s against periods of ~2.7 s and ~6 s: the RK4 global error is of order
-    // (omega dt)^4 omega t / 120 ~ 1e-9 here; 1e-7 leaves room without hiding a bug
-    // (a lagged, Jacobi-coupled exchange misses by ~1e-3 at this step).
+    // The chain's modes are omega = 1 and 2.345 rad/s (K M^-1 eigenvalues 1 and 5.5).
+    // RK4's leading phase error after time t is (omega dt)^4 omega t / 120 per unit
+    // amplitude: 5.9e-8 for the faster mode at dt = 0.01 s, t = 10 s. Tolerance: twice
+    // that. (A lagged, Jacobi-coupled exchange misses by ~1e-3 at this step.)
     let e = error_at_end(0.01);
-    assert!(e < 1e-7, "error {e:e}");
+    assert!(e < 1.2e-7, "error {e:e}");
 }
 
 #[test]

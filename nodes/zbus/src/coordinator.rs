@@ -68,6 +68,9 @@ impl RunSummary {
             self.wall.as_secs_f64() * 1e6 / self.steps.max(1) as f64,
             4 * self.hops_per_stage
         );
+        if self.nodes.is_empty() {
+            return s;
+        }
         s.push_str(&format!(
             "{:<16} {:>10} {:>10}\n",
             "node", "computing", "waiting"

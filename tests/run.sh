@@ -1,0 +1,11 @@
+#!/usr/bin/env bash
+# The test command: installs what the tests need, builds the release binaries (the one
+# build profile shared by launch.sh, the tests and the benchmarks), runs every Rust
+# test and the end-to-end check with an independent MCAP reader.
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$root"
+python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ignore -r tests/requirements.txt
+cargo build --release --workspace --bins
+cargo test --release --workspace
+python3 tests/e2e_mcap.py
