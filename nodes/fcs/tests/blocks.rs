@@ -587,3 +587,50 @@ fn pade_delay_matches_exp_at_low_frequency() {
         );
     }
 }
+
+#[test]
+fn steady_input_starts_in_equilibrium() {
+    // A filter started with steady_input = its constant input stays at its DC gain
+    // times that input (the state is the equilibrium x0 = -A^-1 B u0): lag (DC gain 1),
+    // second order (gain 3), washout (DC gain 0). Exact to rounding: tolerance 1e-12.
+    let y = run(
+        r#"
+        [[output]]
+        port = "s"
+        kind = "FcsSignals"
+        signals = ["a", "b", "c"]
+        [[block]]
+        name = "u"
+        type = "constant"
+        value = 2.0
+        [[block]]
+        name = "a"
+        type = "lag"
+        input = "u"
+        tau_s = 0.1
+        steady_input = 2.0
+        [[block]]
+        name = "b"
+        type = "second_order"
+        input = "u"
+        wn_rad_s = 30.0
+        zeta = 0.4
+        gain = 3.0
+        steady_input = 2.0
+        [[block]]
+        name = "c"
+        type = "washout"
+        input = "u"
+        tau_s = 1.0
+        steady_input = 2.0
+        "#,
+        1e-3,
+        500,
+    );
+    for v in &y {
+        assert!(
+            (v[0] - 2.0).abs() < 1e-12 && (v[1] - 6.0).abs() < 1e-12 && v[2].abs() < 1e-12,
+            "{v:?}"
+        );
+    }
+}
