@@ -84,7 +84,7 @@
 //! name = "act"
 //! type = "servo1"
 //! inputs = { cmd = "err" }
-//! params = { bandwidth_rad_s = 20.2, pos_max = "21.5 * kp / kp", rate_max = 80 }
+//! params = { bandwidth_rad_s = 20.2, pos_max = 21.5, rate_max = "4 * 20" }
 //!
 //! [subsystem.my_filter]    # a subsystem (the paper's MACRO)
 //! inputs = [{ name = "u", unit = "deg" }]        # or just ["u"]
@@ -138,8 +138,9 @@
 //! # States and timing
 //!
 //! Continuous states of every block are module states (`x`), integrated by the
-//! runner's RK4 stages. Sampled blocks update at their own period, which must be a
-//! whole multiple of the run's step, on step boundaries, and hold their output between
+//! runner's RK4 stages. Sampled blocks update at their own period `T` (sample instants
+//! `t0 + j T`; `T` must be a whole multiple of the run's step), on step boundaries, and
+//! hold their output between
 //! updates; a value sampled at `t_k` is seen from `t_{k+1}` (one base step of
 //! computation delay, as in a digital flight computer of that frame time). The rate
 //! limiter, backlash and relay keep their output at the last step boundary. The order
@@ -168,6 +169,19 @@ pub use config::{unit_from_field, BLOCK_TYPES};
 pub use diagram::{Block, BodePoint, FcsModule};
 pub use error::FcsError;
 pub use linear::StateSpace;
+
+/// A Bode table as text (frequency Hz, magnitude dB, phase deg), one line per point,
+/// for `asesim fcs bode`.
+pub fn format_bode(from: &str, to: &str, points: &[BodePoint]) -> String {
+    let mut s = format!("# {to} / {from}\n# freq_hz  mag_db  phase_deg\n");
+    for p in points {
+        s.push_str(&format!(
+            "{:.6e}  {:.4}  {:.3}\n",
+            p.freq_hz, p.mag_db, p.phase_deg
+        ));
+    }
+    s
+}
 
 use lockstep::{Discipline, Module, ModuleError, NodeConfig};
 use serde::Deserialize;

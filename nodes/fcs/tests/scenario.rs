@@ -72,7 +72,10 @@ fn every_fcs_config_loads() {
     // Every diagram file under configs/aircraft/*/fcs and configs/fcs (the library
     // files load as includes of a file that uses them).
     let mut n = 0;
-    for dir in [root().join("configs/aircraft/f16/fcs")] {
+    for dir in [
+        root().join("configs/aircraft/f16/fcs"),
+        root().join("configs/fcs"),
+    ] {
         for e in std::fs::read_dir(&dir).unwrap() {
             let p = e.unwrap().path();
             if p.extension().is_some_and(|x| x == "toml") {
@@ -81,7 +84,7 @@ fn every_fcs_config_loads() {
             }
         }
     }
-    assert!(n >= 5);
+    assert!(n >= 6);
 }
 
 #[test]
