@@ -11,6 +11,14 @@ use nalgebra::{Complex, DMatrix};
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
+/// A linear model of part of a diagram, see [`FcsModule::linear_model`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinearModel {
+    pub ss: StateSpace,
+    /// For each state of `ss`, its index in the module's state vector.
+    pub states: Vec<usize>,
+}
+
 /// One point of a Bode table.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BodePoint {
@@ -567,6 +575,19 @@ impl FcsModule {
         to: &str,
         op: &BTreeMap<String, f64>,
     ) -> Result<StateSpace, FcsError> {
+        Ok(self.linear_model(&[from], &[to], op)?.ss)
+    }
+
+    /// The linear model from the signals `from` (each replaced by an input, as in
+    /// [`FcsModule::path_state_space`]) to the signals `to`: a MIMO state-space over
+    /// the blocks that lie between them, with the module-state index of each of its
+    /// states, for the linearization tool.
+    pub fn linear_model(
+        &self,
+        from: &[&str],
+        to: &[&str],
+        op: &BTreeMap<String, f64>,
+    ) -> Result<LinearModel, FcsError> {
         let e = |m: String| FcsError::new(&self.file, "", "", m);
         let mut op_slot = BTreeMap::new();
         for (n, v) in op {
@@ -575,34 +596,42 @@ impl FcsModule {
                 .ok_or_else(|| e(format!("operating point: no signal '{n}' in the diagram")))?;
             op_slot.insert(s, *v);
         }
-        let fs = self
-            .slot(from)
-            .ok_or_else(|| e(format!("no signal '{from}' in the diagram")))?;
-        let ts = self
-            .slot(to)
-            .ok_or_else(|| e(format!("no signal '{to}' in the diagram")))?;
+        let slot = |n: &str| {
+            self.slot(n)
+                .ok_or_else(|| e(format!("no signal '{n}' in the diagram")))
+        };
+        let fs: Vec<usize> = from.iter().map(|n| slot(n)).collect::<Result<_, _>>()?;
+        let ts: Vec<usize> = to.iter().map(|n| slot(n)).collect::<Result<_, _>>()?;
         let nb = self.blocks.len();
+        let input_of = |s: usize| fs.iter().position(|&f| f == s);
         // Forward closure from `from` and backward closure from `to`, over every wire.
         let mut fwd = vec![false; nb];
         let mut changed = true;
         while changed {
             changed = false;
             for (b, bl) in self.blocks.iter().enumerate() {
-                if !fwd[b] && b != fs && bl.inputs.iter().any(|&s| s == fs || (s < nb && fwd[s])) {
+                if !fwd[b]
+                    && input_of(b).is_none()
+                    && bl
+                        .inputs
+                        .iter()
+                        .any(|&s| input_of(s).is_some() || (s < nb && fwd[s]))
+                {
                     fwd[b] = true;
                     changed = true;
                 }
             }
         }
         let mut bwd = vec![false; nb];
-        let mut stack = vec![ts];
+        let mut stack = ts.clone();
         while let Some(s) = stack.pop() {
-            if s >= nb || bwd[s] || s == fs {
+            if s >= nb || bwd[s] || input_of(s).is_some() {
                 continue;
             }
             bwd[s] = true;
             stack.extend(self.blocks[s].inputs.iter().copied());
         }
+        let on_path = |s: usize| input_of(s).is_some() || (s < nb && fwd[s]);
         let set: Vec<usize> = (0..nb).filter(|&b| fwd[b] && bwd[b]).collect();
         let mut forms = Vec::with_capacity(set.len());
         for &b in &set {
@@ -610,10 +639,10 @@ impl FcsModule {
             let ss = match bl.kind.linear() {
                 Some(Linear::Continuous(ss)) => ss,
                 Some(Linear::Discrete { .. }) => {
-                    return Err(FcsError::new(&bl.file, &bl.name, "", "the path contains a sampled (discrete) block; the frequency response covers continuous paths only"))
+                    return Err(FcsError::new(&bl.file, &bl.name, "", "the path contains a sampled (discrete) block; the linear model covers continuous paths only"))
                 }
                 None if matches!(bl.kind, Kind::Schedule { .. } | Kind::Product { .. } | Kind::Switch { .. }) => {
-                    self.operating_form(b, &fwd, fs, &op_slot)?
+                    self.operating_form(b, &on_path, &op_slot)?
                 }
                 None => bl.kind.small_signal().ok_or_else(|| {
                     FcsError::new(&bl.file, &bl.name, "", format!("block type '{}' has no linear form, and the path runs through it", bl.type_name))
@@ -623,24 +652,26 @@ impl FcsModule {
         }
         let pos: BTreeMap<usize, usize> = set.iter().enumerate().map(|(i, &b)| (b, i)).collect();
         let n: usize = forms.iter().map(|f| f.states()).sum();
-        let m = set.len();
+        let (m, nf, nt) = (set.len(), fs.len(), ts.len());
         let mut a = DMatrix::zeros(n, n);
         let mut by = DMatrix::zeros(n, m);
-        let mut br = DMatrix::zeros(n, 1);
+        let mut br = DMatrix::zeros(n, nf);
         let mut c = DMatrix::zeros(m, n);
         let mut dy = DMatrix::zeros(m, m);
-        let mut dr = DMatrix::zeros(m, 1);
+        let mut dr = DMatrix::zeros(m, nf);
+        let mut states = Vec::with_capacity(n);
         let mut off = 0;
         for (i, (&b, f)) in set.iter().zip(&forms).enumerate() {
             let k = f.states();
             a.view_mut((off, off), (k, k)).copy_from(&f.a);
             c.view_mut((i, off), (1, k)).copy_from(&f.c);
+            states.extend(self.blocks[b].x_off..self.blocks[b].x_off + k);
             for (j, &s) in self.blocks[b].inputs.iter().enumerate() {
-                if s == fs {
+                if let Some(q) = input_of(s) {
                     for r in 0..k {
-                        br[(off + r, 0)] += f.b[(r, j)];
+                        br[(off + r, q)] += f.b[(r, j)];
                     }
-                    dr[(i, 0)] += f.d[(0, j)];
+                    dr[(i, q)] += f.d[(0, j)];
                 } else if let Some(&q) = pos.get(&s) {
                     for r in 0..k {
                         by[(off + r, q)] += f.b[(r, j)];
@@ -656,18 +687,24 @@ impl FcsModule {
             .ok_or_else(|| e("the path's algebraic equations are singular".into()))?;
         let mc = &mi * &c;
         let md = &mi * &dr;
-        let (crow, drow) = if ts == fs {
-            (DMatrix::zeros(1, n), DMatrix::from_element(1, 1, 1.0))
-        } else if let Some(&q) = pos.get(&ts) {
-            (mc.rows(q, 1).into_owned(), md.rows(q, 1).into_owned())
-        } else {
-            (DMatrix::zeros(1, n), DMatrix::zeros(1, 1))
-        };
-        Ok(StateSpace {
-            a: &a + &by * &mc,
-            b: &br + &by * &md,
-            c: crow,
-            d: drow,
+        let mut cout = DMatrix::zeros(nt, n);
+        let mut dout = DMatrix::zeros(nt, nf);
+        for (r, &t) in ts.iter().enumerate() {
+            if let Some(q) = input_of(t) {
+                dout[(r, q)] = 1.0;
+            } else if let Some(&q) = pos.get(&t) {
+                cout.row_mut(r).copy_from(&mc.row(q));
+                dout.row_mut(r).copy_from(&md.row(q));
+            }
+        }
+        Ok(LinearModel {
+            ss: StateSpace {
+                a: &a + &by * &mc,
+                b: &br + &by * &md,
+                c: cout,
+                d: dout,
+            },
+            states,
         })
     }
 
@@ -676,13 +713,10 @@ impl FcsModule {
     fn operating_form(
         &self,
         b: usize,
-        fwd: &[bool],
-        fs: usize,
+        on_path: &dyn Fn(usize) -> bool,
         op: &BTreeMap<usize, f64>,
     ) -> Result<StateSpace, FcsError> {
         let bl = &self.blocks[b];
-        let nb = self.blocks.len();
-        let on_path = |s: usize| s == fs || (s < nb && fwd[s]);
         let value = |s: usize| -> Result<f64, FcsError> {
             let name = self
                 .names

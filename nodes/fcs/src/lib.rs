@@ -166,7 +166,7 @@ pub mod table;
 
 pub use blocks::{Criterion, Kind, Linear};
 pub use config::{unit_from_field, BLOCK_TYPES};
-pub use diagram::{Block, BodePoint, FcsModule};
+pub use diagram::{Block, BodePoint, FcsModule, LinearModel};
 pub use error::FcsError;
 pub use linear::StateSpace;
 

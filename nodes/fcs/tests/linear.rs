@@ -201,3 +201,48 @@ fn bode_phase_is_unwrapped_past_minus_180() {
     }
     assert!(t.last().unwrap().phase_deg < -260.0);
 }
+
+#[test]
+fn mimo_linear_model_maps_to_module_states() {
+    // Two inputs into a sum, then a lag 1/(0.5 s + 1), plus a separate gain 3 of the
+    // second input: from [a, b] to [f, g] the model is
+    //   f = (a - b)/(0.5 s + 1),  g = 3 b,
+    // so at s = 0: D-part [[0, 0], [0, 3]] and DC gain [[1, -1], [0, 3]] (exact:
+    // tolerance 1e-12); its one state is module state 0 (the lag's).
+    let m = util::load(
+        r#"
+        [[input]]
+        port = "in"
+        kind = "FcsSignals"
+        fields = { "values[0]" = "a", "values[1]" = "b" }
+        [[block]]
+        name = "e"
+        type = "sum"
+        inputs = ["a", "b"]
+        signs = "+-"
+        [[block]]
+        name = "f"
+        type = "lag"
+        input = "e"
+        tau_s = 0.5
+        [[block]]
+        name = "g"
+        type = "gain"
+        input = "b"
+        gain = 3.0
+        "#,
+    )
+    .unwrap();
+    let lm = m
+        .linear_model(&["a", "b"], &["f", "g"], &Default::default())
+        .unwrap();
+    assert_eq!(lm.states, vec![0]);
+    let dc = lm.ss.eval(Complex::new(0.0, 0.0)).unwrap();
+    let want = [[1.0, -1.0], [0.0, 3.0]];
+    for i in 0..2 {
+        for j in 0..2 {
+            assert!((dc[(i, j)] - Complex::new(want[i][j], 0.0)).norm() < 1e-12);
+        }
+    }
+    assert!((lm.ss.d[(1, 1)] - 3.0).abs() < 1e-12 && lm.ss.d[(0, 0)].abs() < 1e-12);
+}
