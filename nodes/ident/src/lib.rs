@@ -209,7 +209,7 @@ pub fn identify_multi(
     let rows = n - l;
     // Hankel matrices Y (rows x (L+1)), Y[i][j] = y[i + j], of every channel, stacked.
     let y = DMatrix::from_fn(rows * nch, l + 1, |i, j| channels[i / rows][i % rows + j]);
-    let svd = y.svd(false, true);
+    let svd = y.svd(true, true);
     let v_t = svd.v_t.ok_or(IdentError::Numerical("SVD without V"))?;
     let sv = &svd.singular_values;
     // nalgebra sorts singular values in decreasing order.
@@ -237,11 +237,10 @@ pub fn identify_multi(
     let vp = v_t.rows(0, m).transpose();
     let v1 = vp.rows(0, l).into_owned();
     let v2 = vp.rows(1, l).into_owned();
-    // The poles z_i are the eigenvalues of pinv(V1') V2' (m x m).
-    let pinv = v1
-        .pseudo_inverse(1e-14)
-        .map_err(|_| IdentError::Numerical("pseudo-inverse"))?;
-    let a = pinv * v2;
+    // The poles z_i are the eigenvalues of pinv(V1') V2' (m x m), by least squares.
+    // (nalgebra 0.33's SVD-based pseudo_inverse loses accuracy on these nearly
+    // orthonormal columns, 6e-4 in one case: QR does not.)
+    let a = lstsq(v1, v2).ok_or(IdentError::Numerical("pencil least squares"))?;
     let schur = nalgebra::linalg::Schur::try_new(a, 1e-14, 10_000)
         .ok_or(IdentError::Numerical("eigenvalues did not converge"))?;
     let z: Vec<Complex<f64>> = schur.complex_eigenvalues().iter().copied().collect();
@@ -249,10 +248,7 @@ pub fn identify_multi(
     // Residues by least squares on all samples: sum_i R_i z_i^k = y_k, per channel.
     let vander = DMatrix::from_fn(n, m, |k, i| z[i].powu(k as u32));
     let rhs = DMatrix::from_fn(n, nch, |k, c| Complex::new(channels[c][k], 0.0));
-    let res = vander
-        .svd(true, true)
-        .solve(&rhs, 1e-14)
-        .map_err(|_| IdentError::Numerical("residues"))?;
+    let res = lstsq(vander, rhs).ok_or(IdentError::Numerical("residues"))?;
 
     // The poles to report: the upper member of each conjugate pair, real poles once. A
     // pole at z = 0 or on the negative real axis has no continuous-time image within
@@ -293,6 +289,14 @@ pub fn identify_multi(
     Ok(modes)
 }
 
+/// The least-squares solution of `a x = b` (a tall, full column rank) by Householder QR.
+fn lstsq<T: nalgebra::ComplexField>(a: DMatrix<T>, b: DMatrix<T>) -> Option<DMatrix<T>> {
+    let qr = a.qr();
+    let q = qr.q();
+    let r = qr.r();
+    r.solve_upper_triangular(&(q.adjoint() * b))
+}
+
 /// The identified mode whose damped frequency is closest to `freq_hz`, among modes
 /// whose amplitude is at least `min_rel_amplitude` of the largest (to pass over the
 /// weak noise poles a generous model order brings).
@@ -306,6 +310,18 @@ pub fn closest_mode(modes: &[Mode], freq_hz: f64, min_rel_amplitude: f64) -> Opt
                 .abs()
                 .total_cmp(&(b.damped_freq_hz - freq_hz).abs())
         })
+        .copied()
+}
+
+/// The oscillatory mode with the lowest damping ratio (the first to cross zero as a
+/// flutter speed is approached), among modes whose amplitude is at least
+/// `min_rel_amplitude` of the largest.
+pub fn least_damped(modes: &[Mode], min_rel_amplitude: f64) -> Option<Mode> {
+    let amax = modes.iter().map(|m| m.amplitude).fold(0.0, f64::max);
+    modes
+        .iter()
+        .filter(|m| m.amplitude >= min_rel_amplitude * amax && m.damped_freq_hz > 0.0)
+        .min_by(|a, b| a.damping_ratio.total_cmp(&b.damping_ratio))
         .copied()
 }
 
@@ -452,6 +468,27 @@ mod tests {
     }
 
     #[test]
+    fn clean_signal_at_every_pencil_parameter() {
+        // Noise-free exponentials are fitted exactly whatever the pencil parameter L
+        // (Hua & Sarkar: any M <= L <= N - M); 1e-9. A regression: L = 167 of N = 500
+        // once gave 1e-3 errors through an inaccurate pseudo-inverse.
+        let truth = [(1.0, 0.02, 1.0, 0.0), (3.0, -0.01, 0.1, 0.0)];
+        let y = signal(&truth, 0.02, 500);
+        for frac in [0.2, 0.3, 1.0 / 3.0, 0.4, 0.5, 0.6] {
+            let o = Options {
+                pencil_fraction: frac,
+                ..Options::fixed(4)
+            };
+            let modes = identify(&y, 0.02, &o).unwrap();
+            for (m, &(f, zeta, a, _)) in modes.iter().zip(&truth) {
+                assert!((m.freq_hz - f).abs() < 1e-9 * f, "L/N {frac}: {m:?}");
+                assert!((m.damping_ratio - zeta).abs() < 1e-9, "L/N {frac}: {m:?}");
+                assert!((m.amplitude - a).abs() < 1e-9, "L/N {frac}: {m:?}");
+            }
+        }
+    }
+
+    #[test]
     fn real_pole_is_reported() {
         // y = 3 exp(0.2 t): a real pole s = 0.2 (divergence), damping ratio -1.
         let dt = 0.1;
@@ -504,5 +541,14 @@ mod tests {
         // The 3 Hz mode is weaker than 1 % of the largest: skipped.
         let m = closest_mode(&modes, 2.9, 0.01).unwrap();
         assert!((m.freq_hz - 1.0).abs() < 1e-6);
+        // Least damped: 3 Hz (zeta -0.01, growing) over 1 Hz (0.02) when both count.
+        let modes = identify(
+            &signal(&[(1.0, 0.02, 1.0, 0.0), (3.0, -0.01, 0.1, 0.0)], 0.02, 500),
+            0.02,
+            &Options::fixed(4),
+        )
+        .unwrap();
+        assert!((least_damped(&modes, 0.01).unwrap().freq_hz - 3.0).abs() < 1e-6);
+        assert!((least_damped(&modes, 0.5).unwrap().freq_hz - 1.0).abs() < 1e-6);
     }
 }

@@ -156,11 +156,7 @@ fn least_damped_with(
 ) -> ident::Mode {
     let s = load(name, speed, model, None);
     let dt = s.run().dt_s;
-    let m = modes(&twist_history(&s, strip), dt, decimate);
-    m.into_iter()
-        .filter(|m| m.damped_freq_hz > 0.0)
-        .min_by(|a, b| a.damping_ratio.total_cmp(&b.damping_ratio))
-        .unwrap()
+    ident::least_damped(&modes(&twist_history(&s, strip), dt, decimate), 1e-3).unwrap()
 }
 
 /// Bisection over speed on the sign of `unstable`, from a bracket, to a relative width.
