@@ -560,6 +560,13 @@ fn primitive(
         Ok(r)
     };
     let mut by_unit = None;
+    let some = |f: &mut Fields<'_>| -> Result<Vec<String>, FcsError> {
+        let r = f.refs("inputs")?;
+        if r.is_empty() {
+            return Err(f.err("inputs", "takes at least one signal"));
+        }
+        Ok(r)
+    };
     let (kind, ins) = match ty {
         "constant" => (
             Kind::Constant {
@@ -603,7 +610,7 @@ fn primitive(
             )
         }
         "sum" => {
-            let ins = f.refs("inputs")?;
+            let ins = some(f)?;
             let signs = match f.string_opt("signs")? {
                 None => vec![1.0; ins.len()],
                 Some(s) => {
@@ -876,12 +883,12 @@ fn primitive(
             )
         }
         "min" | "max" => {
-            let ins = f.refs("inputs")?;
+            let ins = some(f)?;
             (if ty == "min" { Kind::Min } else { Kind::Max }, ins)
         }
         "abs" => (Kind::Abs, one(f)?),
         "product" => {
-            let ins = f.refs("inputs")?;
+            let ins = some(f)?;
             let divide = match f.string_opt("ops")? {
                 None => vec![false; ins.len()],
                 Some(s) => {

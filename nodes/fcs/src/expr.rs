@@ -125,8 +125,9 @@ impl Parser<'_> {
     fn unary(&mut self) -> Result<f64, String> {
         match self.peek().cloned() {
             Some(Tok::Op('-')) => {
+                // -a^b is -(a^b), as in mathematics.
                 self.pos += 1;
-                Ok(-self.unary()?)
+                Ok(-self.power()?)
             }
             Some(Tok::Op('+')) => {
                 self.pos += 1;
@@ -180,6 +181,8 @@ mod tests {
         assert_eq!(eval("wn^2", &s), Ok(9.0));
         assert_eq!(eval("-wn + 1e-3", &s), Ok(-2.999));
         assert_eq!(eval("(1 + 2) * 2 ^ 2", &s), Ok(12.0));
+        assert_eq!(eval("-wn^2", &s), Ok(-9.0));
+        assert_eq!(eval("2^-1", &s), Ok(0.5));
         assert!(eval("wm", &s)
             .unwrap_err()
             .contains("unknown parameter 'wm'"));

@@ -23,7 +23,9 @@
 //!
 //! In code (a unit test, a tool): [`FcsModule::load`], then run it with
 //! `lockstep::Participant` / `lockstep::InProcess`, or ask it for the frequency
-//! response of a path ([`FcsModule::frequency_response`], [`FcsModule::bode`]):
+//! response of a path ([`FcsModule::frequency_response`], [`FcsModule::bode`],
+//! [`format_bode`]) or the linear model between signals ([`FcsModule::linear_model`],
+//! built from each block's exact form [`Kind::linear`]):
 //!
 //! ```
 //! let dir = std::env::temp_dir().join(format!("fcs-doc-{}", std::process::id()));
