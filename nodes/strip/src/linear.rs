@@ -371,10 +371,9 @@ impl System {
         u_hi: f64,
         n_scan: usize,
     ) -> Result<Option<Crossing>, LinearError> {
-        let s0 = self.state_matrix(u_lo)?.determinant().signum();
-        let flipped = |u: f64| -> Result<bool, LinearError> {
-            Ok(self.state_matrix(u)?.determinant().signum() != s0)
-        };
+        let s0 = det_sign(self.state_matrix(u_lo)?);
+        let flipped =
+            |u: f64| -> Result<bool, LinearError> { Ok(det_sign(self.state_matrix(u)?) != s0) };
         let Some((mut lo, mut hi)) = bracket(u_lo, u_hi, n_scan, &flipped)? else {
             return Ok(None);
         };
@@ -523,6 +522,22 @@ pub fn balance(a: &mut DMatrix<f64>) {
             return;
         }
     }
+}
+
+/// The sign of a determinant, from the LU factors (the product itself over- or
+/// underflows for hundreds of states).
+fn det_sign(a: DMatrix<f64>) -> f64 {
+    let lu = a.lu();
+    let mut sign = lu.p().determinant::<f64>();
+    for d in lu.u().diagonal().iter() {
+        if *d == 0.0 {
+            return 0.0;
+        }
+        if *d < 0.0 {
+            sign = -sign;
+        }
+    }
+    sign
 }
 
 /// The first scan interval (lo, hi] where `pred` turns true.
