@@ -12,7 +12,20 @@
 //!   and are integrated in the runner's RK4 stages.
 //! - [`linear`]: the same strips on a modal structure as a state-space matrix, its
 //!   eigenvalues, flutter and divergence speeds.
-//! - [`section`]: the Hodges & Pierce typical section in that form.
+//! - [`section`]: the Hodges & Pierce typical section in that form; [`cantilever`]: a
+//!   uniform cantilever wing by assumed modes (the Goland wing); [`theodorsen`]: exact
+//!   C(k) and the harmonic loads for the determinant (frequency-domain) flutter solution.
+//! - [`linear_system`]: the linear system of a clamped-wing scenario's own elastic and
+//!   strip nodes, the eigenvalue reference of its time-domain run.
+//!
+//! # Scenarios and checks
+//!
+//! `configs/scenarios/typical_section_flutter.toml`, `goland_flutter.toml` and
+//! `goland_tip_store_flutter.toml` run the elastic node's `modal` module and this
+//! module in-process. `tests/flutter.rs` finds their flutter (and, with steady
+//! aerodynamics, divergence) speed by bisection over `speed_m_s` on the damping that
+//! `ident` identifies from the recorded twist, and compares it with the eigenvalues of
+//! [`linear_system`] and with `reference/aeroelastic/`.
 //!
 //! # Scenario entry
 //!
@@ -163,6 +176,55 @@ pub struct TipStore {
     pub reference_area_m2: f64,
     #[serde(default)]
     pub arm_ahead_m: f64,
+}
+
+/// The linear system of a clamped-wing scenario's own modules: the elastic node
+/// `elastic_node` (its selected modes, damping and shapes at the strips, through the
+/// elastic crate's preprocessing) and the strip node `strip_node` (its strips, model,
+/// flow and tip store). Its eigenvalues are the reference for a time-domain run of the
+/// same scenario (`asesim` flutter and linearization tools can start here).
+pub fn linear_system(
+    scenario: &lockstep::Scenario,
+    elastic_node: &str,
+    strip_node: &str,
+) -> Result<linear::System, ModuleError> {
+    let dir = scenario.path.parent().unwrap_or(Path::new("."));
+    let find = |name: &str, discipline: &str| {
+        scenario
+            .node(name)
+            .filter(|n| n.discipline.name == discipline)
+            .ok_or_else(|| {
+                ModuleError::new(format!(
+                    "the scenario has no {discipline} node named '{name}'"
+                ))
+            })
+    };
+    let wing = find(elastic_node, elastic::DISCIPLINE.name)?;
+    let aero = find(strip_node, DISCIPLINE.name)?;
+    let e = elastic::Elastic::from_node(&wing.config, dir)?;
+    let p = e.prepared();
+    let a = StripAero::with_dir(params(&aero.config)?, dir)?;
+    if p.strip_plunge.len() != a.sections().len() {
+        return Err(ModuleError::new(format!(
+            "node '{elastic_node}' has {} strips, node '{strip_node}' has {}",
+            p.strip_plunge.len(),
+            a.sections().len()
+        )));
+    }
+    let sys = linear::System::from_modal(
+        &p.generalized_mass_kg,
+        &p.omega_rad_s,
+        &p.zeta,
+        &p.strip_plunge,
+        &p.strip_twist,
+        a.sections(),
+        a.model(),
+        a.rho_kg_m3(),
+    );
+    Ok(match a.tip_store() {
+        Some(st) => sys.with_store(st),
+        None => sys,
+    })
 }
 
 impl TipStore {

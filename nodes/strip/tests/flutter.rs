@@ -6,12 +6,11 @@
 //! same scenario's modules) and against reference/aeroelastic/.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use lockstep::scenario::{load_toml, params, ScenarioFile};
+use lockstep::scenario::{load_toml, ScenarioFile};
 use lockstep::{InProcess, Scenario, Sink};
 use msgs::{Payload, PayloadType, StripMotion};
 use std::path::{Path, PathBuf};
 use strip::linear::System;
-use strip::{StripAero, StripParams};
 
 fn scenario_path(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -43,37 +42,9 @@ fn load(name: &str, speed_m_s: f64, model: Option<&str>, damping_ratio: Option<f
     Scenario::from_file(&path, text, file, &[strip::DISCIPLINE, elastic::DISCIPLINE]).unwrap()
 }
 
-/// The linear system of the scenario's own modules: the elastic node's selected modes
-/// and shapes at the strips, the strip node's sections, model and flow.
+/// The linear system of the scenario's own modules.
 fn linear_of(s: &Scenario) -> System {
-    let dir = s.path.parent().unwrap();
-    let wing = s
-        .nodes
-        .iter()
-        .find(|n| n.discipline.name == "elastic")
-        .unwrap();
-    let aero = s
-        .nodes
-        .iter()
-        .find(|n| n.discipline.name == "strip")
-        .unwrap();
-    let e = elastic::Elastic::from_node(&wing.config, dir).unwrap();
-    let p = e.prepared();
-    let a = StripAero::with_dir(params::<StripParams>(&aero.config).unwrap(), dir).unwrap();
-    let sys = System::from_modal(
-        &p.generalized_mass_kg,
-        &p.omega_rad_s,
-        &p.zeta,
-        &p.strip_plunge,
-        &p.strip_twist,
-        a.sections(),
-        a.model(),
-        a.rho_kg_m3(),
-    );
-    match a.tip_store() {
-        Some(st) => sys.with_store(st),
-        None => sys,
-    }
+    strip::linear_system(s, "wing", "aero").unwrap()
 }
 
 /// Records the twist of one strip at every step boundary (stage 1).
