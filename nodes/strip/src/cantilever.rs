@@ -51,7 +51,7 @@ pub struct UniformWing {
 impl UniformWing {
     /// The Goland wing (Goland 1945; Bisplinghoff, Ashley & Halfman sec. 9.3), from its
     /// imperial data converted here, once: 1 slug = 14.5939029 kg, 1 ft = 0.3048 m,
-    /// 1 lbf = 4.4482216152605 N (goland_wing.toml [structure]).
+    /// 1 lbf = 4.4482216152605 N (`goland_wing.toml` `[structure]`).
     pub fn goland() -> Self {
         const SLUG_KG: f64 = 14.593_902_9;
         const FT_M: f64 = 0.3048;

@@ -1,4 +1,4 @@
-//! The pitch-plunge typical section (Hodges & Pierce, ch. 5) as a [`linear::System`],
+//! The pitch-plunge typical section (Hodges & Pierce, ch. 5) as a [`crate::linear::System`],
 //! in the nondimensional form of `typical_section.toml`: semichord b = 1, pitch
 //! frequency omega_theta = 1 and air density 1/pi (so pi rho b^2 = 1 and the mass per
 //! unit span is mu). Speeds are then V = U/(b omega_theta), eigenvalues s/omega_theta.
