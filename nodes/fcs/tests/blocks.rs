@@ -40,11 +40,14 @@ fn lag_step_response() {
         1000,
     );
     let tol = 2.0 * rk4_bound(0.01, 1000.0);
+    let mut worst: f64 = 0.0;
     for (k, v) in y.iter().enumerate() {
         let t = k as f64 * 1e-3;
         let exact = 2.0 * (1.0 - (-t / 0.1).exp());
         assert!((v[0] - exact).abs() < tol, "t {t}: {} vs {exact}", v[0]);
+        worst = worst.max((v[0] - exact).abs());
     }
+    eprintln!("lag: max error {worst:e} (tolerance {tol:e})");
 }
 
 #[test]
@@ -82,13 +85,16 @@ fn lead_lag_and_washout_step_responses() {
         500,
     );
     let tol = 2.0 * rk4_bound(0.02, 500.0);
+    let mut worst: f64 = 0.0;
     for (k, v) in y.iter().enumerate() {
         let t = k as f64 * 1e-3;
         let ll = 1.0 + (0.15 / 0.05 - 1.0) * (-t / 0.05).exp();
         let wo = 1.5 * (-t / 0.05).exp();
         assert!((v[0] - ll).abs() < tol, "lead-lag t {t}: {} vs {ll}", v[0]);
         assert!((v[1] - wo).abs() < tol, "washout t {t}: {} vs {wo}", v[1]);
+        worst = worst.max((v[0] - ll).abs()).max((v[1] - wo).abs());
     }
+    eprintln!("lead-lag/washout: max error {worst:e} (tolerance {tol:e})");
 }
 
 #[test]
@@ -136,13 +142,16 @@ fn second_order_step_complex_and_real_poles() {
     // 0.077 * 1.9e-8 / (1 - exp(-0.0746)) = 2.0e-8; the slow mode adds
     // 1000 * 0.00536^5/120 = 3.7e-11. Tolerance 5e-8 for both.
     assert!(rk4_bound(0.02, 1000.0) < 5e-8);
+    let mut worst: f64 = 0.0;
     for (k, v) in y.iter().enumerate() {
         let t = k as f64 * 1e-3;
         let c = 1.0 - (-z * wn * t).exp() / (1.0 - z * z).sqrt() * (wd * t + z.acos()).sin();
         let r = 1.0 + (p2 * (p1 * t).exp() - p1 * (p2 * t).exp()) / (p1 - p2);
         assert!((v[0] - c).abs() < 5e-8, "complex t {t}: {} vs {c}", v[0]);
         assert!((v[1] - r).abs() < 5e-8, "real t {t}: {} vs {r}", v[1]);
+        worst = worst.max((v[0] - c).abs()).max((v[1] - r).abs());
     }
+    eprintln!("second order: max error {worst:e} (tolerance 5e-8)");
 }
 
 #[test]

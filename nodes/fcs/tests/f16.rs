@@ -76,6 +76,7 @@ fn element_responses_match_the_loop_budget_table() {
             ],
         ),
     ];
+    let mut worst = (0.0f64, 0.0f64);
     for (from, to, want) in rows {
         for (f, (mag, ph)) in freqs.iter().zip(want) {
             let (gm, gp) = bode(&m, from, to, &[], *f);

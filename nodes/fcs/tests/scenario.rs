@@ -53,6 +53,7 @@ fn f16_open_loop_roll_step_in_process() {
     InProcess::new(&s).unwrap().run(&mut sink).unwrap();
     assert_eq!(sink.out.len(), 2001);
     let (a, b) = (10.0f64, 20.2f64);
+    let mut worst: f64 = 0.0;
     for (k, c) in sink.out.iter().enumerate() {
         let t = k as f64 * 1e-3;
         let da = -1.2 * (1.0 - (b * (-a * t).exp() - a * (-b * t).exp()) / (b - a));
@@ -62,9 +63,11 @@ fn f16_open_loop_roll_step_in_process() {
             c.aileron_rad,
             da.to_radians()
         );
+        worst = worst.max((c.aileron_rad - da.to_radians()).abs());
         assert!(c.elevator_rad.abs() < 1e-12 && c.rudder_rad.abs() < 1e-12);
         assert_eq!(c.throttle, 0.5);
     }
+    eprintln!("open-loop aileron: max error {worst:e} rad (tolerance 2e-9)");
 }
 
 #[test]

@@ -46,16 +46,19 @@ fn one_servo_definition_two_instances_two_responses() {
         1e-3,
         1000,
     );
+    let mut worst: f64 = 0.0;
     for (k, v) in y.iter().enumerate() {
         let t = k as f64 * 1e-3;
         let slow = 0.1 * (1.0 - (-10.0 * t).exp());
         let fast = 0.1 * (1.0 - (-40.0 * t).exp());
         assert!((v[0] - slow).abs() < 1e-7, "slow t {t}: {} vs {slow}", v[0]);
         assert!((v[1] - fast).abs() < 1e-7, "fast t {t}: {} vs {fast}", v[1]);
+        worst = worst.max((v[0] - slow).abs()).max((v[1] - fast).abs());
         // Rate-limited while 40 (0.1 - pos) > 0.05, i.e. pos < 0.09875 (t < 1.975 s).
         assert!((v[2] - 0.05 * t).abs() < 1e-12, "limited t {t}");
         assert!((v[3] - 0.05).abs() < 1e-12);
     }
+    eprintln!("servo instances: max error {worst:e} (tolerance 1e-7)");
 }
 
 #[test]
