@@ -88,8 +88,13 @@ fn element_responses_match_the_loop_budget_table() {
                 (gp - ph).abs() <= 0.05,
                 "{from}->{to} at {f} Hz: phase {gp} vs {ph}"
             );
+            worst = (worst.0.max((gm - mag).abs()), worst.1.max((gp - ph).abs()));
         }
     }
+    eprintln!(
+        "table 2.4 elements: max |G| error {:e}, max phase error {:e} deg",
+        worst.0, worst.1
+    );
 }
 
 /// A single-axis rigid roll loop around the F-16 roll law (fcs_and_modes.md 2.4):
