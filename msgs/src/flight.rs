@@ -35,6 +35,9 @@ pub struct RigidBodyState {
     pub h_m: f64,
     /// Gravitational acceleration at this altitude, m/s^2.
     pub gravity_m_s2: f64,
+    /// Norm of the attitude quaternion state (1 after the step-boundary
+    /// renormalization; [`RigidBodyState::body_from_ned`] is that state divided by it).
+    pub quaternion_norm: f64,
 }
 
 /// The rigid body's accelerations and load factors. These depend directly on the

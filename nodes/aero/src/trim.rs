@@ -18,6 +18,10 @@
 //!   G^2 sin^2(beta))) / (a'^2 - b'^2 (1 + c tan^2(alpha))) (at gamma = 0:
 //!   G cos(beta)/(cos(alpha) - G sin(alpha) sin(beta))); p = -w sin(theta),
 //!   q = w sin(phi) cos(theta), r = w cos(phi) cos(theta);
+//! - skid turn at psi' = w: wings level, phi = 0 (so tan(theta) = b/a as above), and
+//!   the Euler-rate relation with phi = 0: p = -w sin(theta), q = 0, r = w cos(theta);
+//!   the sideslip's side force (with the rudder's) supplies the centripetal force, the
+//!   aileron holds the wings level against the dihedral effect;
 //! - pull-up at q = w: phi = p = r = 0 (an instantaneous trim).
 //!
 //! Newton's method with a central-difference Jacobian, a backtracking line search, and
@@ -33,14 +37,19 @@ use rigid::{state_from_flight, FlightState, Gravity};
 use serde::Deserialize;
 use std::path::Path;
 
-/// Which steady flight (in a request file: `kind = "level" | "turn" | "pull_up"` with
-/// `turn_rate_rad_s` or `pitch_rate_rad_s`).
+/// Which steady flight (in a request file: `kind = "level" | "turn" | "skid_turn" |
+/// "pull_up"` with `turn_rate_rad_s` or `pitch_rate_rad_s`).
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum TrimKind {
     Level,
     /// Coordinated level turn at this turn rate (psi-dot), rad/s.
     Turn {
+        turn_rate_rad_s: f64,
+    },
+    /// Flat (skidding) level turn at this turn rate (psi-dot), rad/s: wings level
+    /// (phi = 0), the turn made by the side force of the sideslip that the rudder holds.
+    SkidTurn {
         turn_rate_rad_s: f64,
     },
     /// Pull-up at this pitch rate (q = theta-dot), rad/s.
@@ -173,6 +182,12 @@ pub fn flight_state(ac: &Aircraft, spec: &TrimSpec, z: &[f64; 6]) -> FlightState
         TrimKind::PullUp { pitch_rate_rad_s } => {
             f.theta_rad = theta_of(0.0);
             f.q_rad_s = pitch_rate_rad_s;
+        }
+        TrimKind::SkidTurn { turn_rate_rad_s: w } => {
+            let theta = theta_of(0.0);
+            f.theta_rad = theta;
+            f.p_rad_s = -w * theta.sin();
+            f.r_rad_s = w * theta.cos();
         }
         TrimKind::Turn { turn_rate_rad_s: w } => {
             let g = ac.body.gravity().at(spec.altitude_m);
@@ -387,9 +402,21 @@ pub enum TrimFileError {
 /// Loads the aircraft of a request file and trims it.
 pub fn trim_file(path: &Path) -> Result<(TrimRequest, TrimResult), TrimFileError> {
     let (req, _): (TrimRequest, String) = load_toml(path)?;
-    let dir = path.parent().unwrap_or(Path::new(".")).join(&req.aircraft);
+    let base = path.parent().unwrap_or(Path::new("."));
+    let r = trim_request(&req, base, &path.display().to_string())?;
+    Ok((req, r))
+}
+
+/// Trims the aircraft of a request whose `aircraft` folder is relative to `base`;
+/// `label` names the request in a trim error (the file, or the command line that made
+/// the request).
+pub fn trim_request(
+    req: &TrimRequest,
+    base: &Path,
+    label: &str,
+) -> Result<TrimResult, TrimFileError> {
     let mut ac = Aircraft::load_dir(
-        &dir,
+        &base.join(&req.aircraft),
         ModelOptions {
             atmosphere: req.atmosphere,
             gravity: req.gravity,
@@ -401,14 +428,79 @@ pub fn trim_file(path: &Path) -> Result<(TrimRequest, TrimResult), TrimFileError
     let mut spec = TrimSpec::new(req.flight, req.airspeed_m_s, req.altitude_m);
     spec.heading_rad = req.heading_rad;
     spec.gamma_rad = req.gamma_rad;
-    let r = trim(&ac, &spec).map_err(|source| TrimFileError::Trim {
-        file: path.display().to_string(),
+    trim(&ac, &spec).map_err(|source| TrimFileError::Trim {
+        file: label.to_owned(),
         source,
-    })?;
-    Ok((req, r))
+    })
 }
 
 impl TrimResult {
+    /// A human-readable report: the flight condition, the state (SI, angles also in
+    /// degrees), the controls, the residuals, then [`TrimResult::scenario_params`].
+    pub fn report(&self, req: &TrimRequest) -> String {
+        let deg = 180.0 / std::f64::consts::PI;
+        let s = &self.state;
+        let c = &self.controls;
+        let kind = match req.flight {
+            TrimKind::Level => "wings-level flight".to_owned(),
+            TrimKind::Turn { turn_rate_rad_s } => {
+                format!("coordinated level turn at {turn_rate_rad_s} rad/s")
+            }
+            TrimKind::SkidTurn { turn_rate_rad_s } => {
+                format!("flat (skid) level turn at {turn_rate_rad_s} rad/s")
+            }
+            TrimKind::PullUp { pitch_rate_rad_s } => {
+                format!("pull-up at {pitch_rate_rad_s} rad/s")
+            }
+        };
+        let mut out = format!(
+            "trim: {kind}, {} m/s at {} m, flight-path angle {} rad ({} iterations)\n",
+            req.airspeed_m_s, req.altitude_m, req.gamma_rad, self.iterations
+        );
+        out.push_str("state:\n");
+        let angle = |out: &mut String, k: &str, v: f64| {
+            out.push_str(&format!("  {k:<14} {v:>16.9}   ({:.6} deg)\n", v * deg));
+        };
+        out.push_str(&format!("  {:<14} {:>16.9}\n", "v_m_s", s.v_m_s));
+        for (k, v) in [
+            ("alpha_rad", s.alpha_rad),
+            ("beta_rad", s.beta_rad),
+            ("phi_rad", s.phi_rad),
+            ("theta_rad", s.theta_rad),
+            ("psi_rad", s.psi_rad),
+        ] {
+            angle(&mut out, k, v);
+        }
+        for (k, v) in [
+            ("p_rad_s", s.p_rad_s),
+            ("q_rad_s", s.q_rad_s),
+            ("r_rad_s", s.r_rad_s),
+        ] {
+            angle(&mut out, k, v);
+        }
+        out.push_str(&format!("  {:<14} {:>16.9}\n", "h_m", s.h_m));
+        out.push_str("controls:\n");
+        out.push_str(&format!("  {:<14} {:>16.9}\n", "throttle", c.throttle));
+        for (k, v) in [
+            ("elevator_rad", c.elevator_rad),
+            ("aileron_rad", c.aileron_rad),
+            ("rudder_rad", c.rudder_rad),
+        ] {
+            angle(&mut out, k, v);
+        }
+        out.push_str(&format!(
+            "  {:<14} {:>16.9}   (tgear(throttle), percent)\n",
+            "power_pct", self.power_pct
+        ));
+        out.push_str("residuals:\n");
+        for (k, v) in RESIDUALS.iter().zip(self.residuals) {
+            out.push_str(&format!("  {k:<14} {v:>16.3e}\n"));
+        }
+        out.push('\n');
+        out.push_str(&self.scenario_params());
+        out
+    }
+
     /// The trim as scenario parameters: the rigid body's `[node.params.initial]`, the
     /// engine's `initial_power_pct` and a `trim_controls` node's params (full precision).
     pub fn scenario_params(&self) -> String {

@@ -679,6 +679,7 @@ impl RigidBody {
             position_ned_m: [x[10], x[11], x[12]],
             h_m: -x[12],
             gravity_m_s2: self.gravity.at(-x[12]),
+            quaternion_norm: n,
         }
     }
 }
