@@ -40,6 +40,7 @@
 //! ```
 
 mod inprocess;
+pub mod linear;
 mod module;
 mod participant;
 pub mod scenario;

@@ -1,0 +1,334 @@
+//! A whole scenario as one system `x' = F(t, x)`, for linearization and trim checks.
+//!
+//! [`System`] holds every module of a scenario and evaluates, at a given stacked state
+//! `x` (every node's continuous states, in scenario order), the outputs of every module
+//! in direct-feedthrough order and then every module's derivatives: the right-hand side
+//! the lockstep integrates, without the network and without stepping. Discrete states
+//! `z` are held at the values given (the sampled parts of a control law frozen at one
+//! sample), so the result is the continuous part of the coupled model.
+//!
+//! ```
+//! use lockstep::linear::System;
+//! use lockstep::{Ctx, Discipline, InputSpec, Inputs, Module, ModuleError, NodeConfig, OutputSpec, Scenario};
+//! use lockstep::scenario::{parse_toml, ScenarioFile};
+//! use msgs::{Force1D, Payload, PayloadKind};
+//!
+//! /// x' = -2 x.
+//! struct Decay;
+//! impl Module for Decay {
+//!     fn inputs(&self) -> Vec<InputSpec> { vec![] }
+//!     fn outputs(&self) -> Vec<OutputSpec> { vec![OutputSpec::new("x", PayloadKind::Force1D, &[])] }
+//!     fn state_names(&self) -> Vec<String> { vec!["x_n".into()] }
+//!     fn initial_state(&self) -> Vec<f64> { vec![1.0] }
+//!     fn output(&self, _: usize, _: &Ctx, x: &[f64], _: &[f64], _: &Inputs) -> Result<Payload, ModuleError> {
+//!         Ok(Force1D { force_n: x[0] }.into())
+//!     }
+//!     fn derivatives(&self, _: &Ctx, x: &[f64], _: &[f64], _: &Inputs, dx: &mut [f64]) -> Result<(), ModuleError> {
+//!         dx[0] = -2.0 * x[0];
+//!         Ok(())
+//!     }
+//! }
+//! fn build(_: &NodeConfig, _: &std::path::Path) -> Result<Box<dyn Module>, ModuleError> { Ok(Box::new(Decay)) }
+//! const D: Discipline = Discipline { name: "d", binary: "none", modules: &["decay"], build };
+//! let text = "[run]\nname = \"r\"\ndt_s = 0.1\nt_end_s = 1.0\n[[node]]\nname = \"a\"\ndiscipline = \"d\"\nmodule = \"decay\"\n";
+//! let file: ScenarioFile = parse_toml("x.toml".as_ref(), text).unwrap();
+//! let s = Scenario::from_file("x.toml".as_ref(), text.into(), file, &[D]).unwrap();
+//! let sys = System::new(&s).unwrap();
+//! let x = sys.initial_state();
+//! let dx = sys.derivatives(0.0, &x).unwrap();
+//! assert_eq!(dx, vec![-2.0]);
+//! assert_eq!(sys.state_names(), vec!["a.x_n".to_string()]);
+//! ```
+
+use crate::inprocess::{InProcess, InProcessError, NullSink};
+use crate::module::{Ctx, Inputs, Module, ModuleError};
+use crate::scenario::{ConfigError, Scenario};
+use msgs::Payload;
+
+/// Why an evaluation of the whole system failed.
+#[derive(Debug, thiserror::Error)]
+pub enum SystemError {
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error(transparent)]
+    Run(#[from] InProcessError),
+    #[error("node '{node}': {message}")]
+    Module { node: String, message: String },
+    #[error("the stacked state has {got} entries, the scenario has {want} states")]
+    StateLength { got: usize, want: usize },
+    #[error("the outputs of nodes {0} cannot be ordered by feedthrough (an algebraic loop)")]
+    Order(String),
+}
+
+/// Every module of a scenario, wired, evaluated as one right-hand side.
+pub struct System {
+    names: Vec<String>,
+    modules: Vec<Box<dyn Module>>,
+    inputs: Vec<Vec<crate::InputSpec>>,
+    /// sources[node][input] = (node, output).
+    sources: Vec<Vec<(usize, usize)>>,
+    /// (node, output) in an order in which every output's feedthrough inputs come first.
+    order: Vec<(usize, usize)>,
+    /// offsets[node]..offsets[node + 1] are the node's states in the stacked state.
+    offsets: Vec<usize>,
+    state_names: Vec<String>,
+    x0: Vec<f64>,
+    z: Vec<Vec<f64>>,
+    dt_s: f64,
+}
+
+impl std::fmt::Debug for System {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("System")
+            .field("nodes", &self.names)
+            .field("states", &self.state_names)
+            .finish_non_exhaustive()
+    }
+}
+
+impl System {
+    /// Builds every module of `scenario`, at its initial states.
+    pub fn new(scenario: &Scenario) -> Result<Self, SystemError> {
+        let mut modules = Vec::with_capacity(scenario.nodes.len());
+        for n in &scenario.nodes {
+            modules.push(scenario.build_module(&n.config.name)?);
+        }
+        let names: Vec<String> = scenario
+            .nodes
+            .iter()
+            .map(|n| n.config.name.clone())
+            .collect();
+        let mut sources = Vec::with_capacity(names.len());
+        for n in &scenario.nodes {
+            let mut s = Vec::with_capacity(n.sources.len());
+            for src in &n.sources {
+                let si = names.iter().position(|m| *m == src.node);
+                let oi = si.and_then(|si| {
+                    scenario.nodes[si]
+                        .outputs
+                        .iter()
+                        .position(|o| o.name == src.port)
+                });
+                match (si, oi) {
+                    (Some(si), Some(oi)) => s.push((si, oi)),
+                    _ => {
+                        return Err(SystemError::Module {
+                            node: n.config.name.clone(),
+                            message: format!("input wired to {src}, which does not exist"),
+                        })
+                    }
+                }
+            }
+            sources.push(s);
+        }
+        // Feedthrough order: repeatedly take every output whose feedthrough inputs are
+        // known (the scenario check has already ruled out cycles).
+        let mut known: Vec<Vec<bool>> = scenario
+            .nodes
+            .iter()
+            .map(|n| vec![false; n.outputs.len()])
+            .collect();
+        let total: usize = known.iter().map(Vec::len).sum();
+        let mut order = Vec::with_capacity(total);
+        while order.len() < total {
+            let before = order.len();
+            for (ni, n) in scenario.nodes.iter().enumerate() {
+                for (oi, o) in n.outputs.iter().enumerate() {
+                    if known[ni][oi] {
+                        continue;
+                    }
+                    let ready = o.feedthrough.iter().all(|&p| {
+                        let (sn, so) = sources[ni][p];
+                        known[sn][so]
+                    });
+                    if ready {
+                        known[ni][oi] = true;
+                        order.push((ni, oi));
+                    }
+                }
+            }
+            if order.len() == before {
+                let stuck: Vec<String> = scenario
+                    .nodes
+                    .iter()
+                    .enumerate()
+                    .filter(|(ni, _)| known[*ni].iter().any(|k| !k))
+                    .map(|(_, n)| n.config.name.clone())
+                    .collect();
+                return Err(SystemError::Order(stuck.join(", ")));
+            }
+        }
+        let mut offsets = vec![0];
+        let mut state_names = Vec::new();
+        let mut x0 = Vec::new();
+        let mut z = Vec::new();
+        for (m, name) in modules.iter().zip(&names) {
+            let s = m.initial_state();
+            for sn in m.state_names() {
+                state_names.push(format!("{name}.{sn}"));
+            }
+            x0.extend_from_slice(&s);
+            offsets.push(x0.len());
+            z.push(m.initial_discrete());
+        }
+        if state_names.len() != x0.len() {
+            return Err(SystemError::StateLength {
+                got: x0.len(),
+                want: state_names.len(),
+            });
+        }
+        Ok(Self {
+            inputs: modules.iter().map(|m| m.inputs()).collect(),
+            names,
+            modules,
+            sources,
+            order,
+            offsets,
+            state_names,
+            x0,
+            z,
+            dt_s: scenario.run().dt_s,
+        })
+    }
+
+    /// The system at step `step` of a run of `scenario` (run in-process from its start):
+    /// the continuous states of that instant become the initial state, and the discrete
+    /// states are held at their values then. Returns the system and the time of the step.
+    pub fn at_step(scenario: &Scenario, step: u64) -> Result<(Self, f64), SystemError> {
+        let mut sys = Self::new(scenario)?;
+        if step == 0 {
+            return Ok((sys, scenario.run().t0_s));
+        }
+        let mut run = InProcess::new(scenario)?;
+        run.run_until(step, &mut NullSink)?;
+        let mut x0 = Vec::with_capacity(sys.x0.len());
+        let mut at = 0;
+        for (i, p) in run.participants().iter().enumerate() {
+            x0.extend_from_slice(p.state());
+            sys.z[i] = p.discrete_state().to_vec();
+            at = at.max(p.position().0);
+        }
+        if x0.len() != sys.x0.len() {
+            return Err(SystemError::StateLength {
+                got: x0.len(),
+                want: sys.x0.len(),
+            });
+        }
+        sys.x0 = x0;
+        Ok((sys, scenario.time(at, 0.0)))
+    }
+
+    /// Names of the stacked states, `node.state`.
+    pub fn state_names(&self) -> Vec<String> {
+        self.state_names.clone()
+    }
+
+    /// The node that owns stacked state `i`.
+    pub fn state_node(&self, i: usize) -> Option<&str> {
+        let n = self.offsets.iter().rposition(|&o| o <= i)?;
+        self.names.get(n).map(String::as_str)
+    }
+
+    /// The stacked state the system was built at.
+    pub fn initial_state(&self) -> Vec<f64> {
+        self.x0.clone()
+    }
+
+    /// The held discrete states, per node.
+    pub fn discrete_states(&self) -> &[Vec<f64>] {
+        &self.z
+    }
+
+    /// Every output of every module at `(t_s, x)`: `outputs[node][port]`.
+    pub fn outputs(&self, t_s: f64, x: &[f64]) -> Result<Vec<Vec<Payload>>, SystemError> {
+        let vals = self.evaluate_outputs(t_s, x)?;
+        Ok(vals
+            .into_iter()
+            .map(|ps| ps.into_iter().flatten().collect())
+            .collect())
+    }
+
+    fn ctx(&self, t_s: f64) -> Ctx {
+        Ctx {
+            step: 0,
+            stage: 1,
+            t_s,
+            dt_s: self.dt_s,
+        }
+    }
+
+    fn check_len(&self, x: &[f64]) -> Result<(), SystemError> {
+        if x.len() == self.x0.len() {
+            Ok(())
+        } else {
+            Err(SystemError::StateLength {
+                got: x.len(),
+                want: self.x0.len(),
+            })
+        }
+    }
+
+    fn evaluate_outputs(
+        &self,
+        t_s: f64,
+        x: &[f64],
+    ) -> Result<Vec<Vec<Option<Payload>>>, SystemError> {
+        self.check_len(x)?;
+        let ctx = self.ctx(t_s);
+        let mut vals: Vec<Vec<Option<Payload>>> = self
+            .modules
+            .iter()
+            .map(|m| vec![None; m.outputs().len()])
+            .collect();
+        for &(ni, oi) in &self.order {
+            let u = self.node_inputs(ni, &vals);
+            let xi = &x[self.offsets[ni]..self.offsets[ni + 1]];
+            let p = self.modules[ni]
+                .output(
+                    oi,
+                    &ctx,
+                    xi,
+                    &self.z[ni],
+                    &Inputs::new(&self.inputs[ni], &u),
+                )
+                .map_err(|e| self.module_err(ni, e))?;
+            vals[ni][oi] = Some(p);
+        }
+        Ok(vals)
+    }
+
+    fn node_inputs(&self, ni: usize, vals: &[Vec<Option<Payload>>]) -> Vec<Option<Payload>> {
+        self.sources[ni]
+            .iter()
+            .map(|&(sn, so)| vals[sn][so].clone())
+            .collect()
+    }
+
+    fn module_err(&self, ni: usize, e: ModuleError) -> SystemError {
+        SystemError::Module {
+            node: self.names[ni].clone(),
+            message: e.0,
+        }
+    }
+
+    /// The stacked derivatives `F(t_s, x)`.
+    pub fn derivatives(&self, t_s: f64, x: &[f64]) -> Result<Vec<f64>, SystemError> {
+        let vals = self.evaluate_outputs(t_s, x)?;
+        let ctx = self.ctx(t_s);
+        let mut dx = vec![0.0; x.len()];
+        for ni in 0..self.modules.len() {
+            let (a, b) = (self.offsets[ni], self.offsets[ni + 1]);
+            let u = self.node_inputs(ni, &vals);
+            self.modules[ni]
+                .derivatives(
+                    &ctx,
+                    &x[a..b],
+                    &self.z[ni],
+                    &Inputs::new(&self.inputs[ni], &u),
+                    &mut dx[a..b],
+                )
+                .map_err(|e| self.module_err(ni, e))?;
+        }
+        Ok(dx)
+    }
+}

@@ -1,0 +1,333 @@
+//! The whole coupled scenario linearized by numerical Jacobian, and its eigenvalues
+//! with frequency, damping and the states that participate most.
+//!
+//! Column j of `A = dF/dx` is a central difference with a step chosen for state j:
+//! steps `h = s_j 10^-k` (k = 2..=9, `s_j = max(|x_j|, 1)`) are tried, and the one whose
+//! column agrees best with the next smaller step is kept (truncation error falls as
+//! h^2, round-off grows as 1/h; the best agreement sits between them). That agreement
+//! is reported as the column's error estimate.
+//!
+//! Participation of state i in mode k is `|w_ik v_ik| / sum_i |w_ik v_ik|` with `v`, `w`
+//! the right and left eigenvectors (found by inverse iteration): it does not depend on
+//! the states' units.
+
+use crate::StabilityError;
+use lockstep::linear::System;
+use nalgebra::{Complex, DMatrix, DVector};
+use std::f64::consts::PI;
+use std::fmt::Write as _;
+
+/// One eigenvalue (of a conjugate pair, the one with Im >= 0).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Eigen {
+    pub re: f64,
+    pub im: f64,
+    /// |s| / 2 pi, Hz.
+    pub freq_hz: f64,
+    /// Im(s) / 2 pi, Hz.
+    pub damped_freq_hz: f64,
+    /// -Re(s) / |s| (1 for s = 0).
+    pub damping_ratio: f64,
+    /// (state index, participation), largest first, summing to 1.
+    pub participation: Vec<(usize, f64)>,
+}
+
+impl Eigen {
+    pub fn is_oscillatory(&self) -> bool {
+        self.im > 0.0
+    }
+}
+
+/// A linearization of a scenario.
+#[derive(Debug, Clone)]
+pub struct Linearization {
+    pub t_s: f64,
+    pub state_names: Vec<String>,
+    pub x0: Vec<f64>,
+    /// F(t, x0): zero at an equilibrium.
+    pub residual: Vec<f64>,
+    pub a: DMatrix<f64>,
+    /// The step used for each state's column.
+    pub steps: Vec<f64>,
+    /// Estimated error of each column (max-norm), relative to the column's max-norm.
+    pub column_error: Vec<f64>,
+    /// Eigenvalues by increasing natural frequency.
+    pub eigen: Vec<Eigen>,
+}
+
+impl Linearization {
+    /// The largest |F_i(x0)| among the states that act on the others (a nonzero column
+    /// of A): a state that only integrates, such as position, may drift at a trim.
+    pub fn trim_residual(&self) -> (f64, Option<usize>) {
+        let mut worst = (0.0, None);
+        for i in 0..self.residual.len() {
+            let feeds_back = self.a.column(i).iter().any(|v| *v != 0.0);
+            if feeds_back && self.residual[i].abs() > worst.0 {
+                worst = (self.residual[i].abs(), Some(i));
+            }
+        }
+        worst
+    }
+
+    /// The least damped oscillatory eigenvalue.
+    pub fn least_damped(&self) -> Option<&Eigen> {
+        self.eigen
+            .iter()
+            .filter(|e| e.is_oscillatory())
+            .min_by(|a, b| a.damping_ratio.total_cmp(&b.damping_ratio))
+    }
+
+    /// The table that `asesim linearize` prints.
+    pub fn table(&self, participants: usize) -> String {
+        let mut s = String::new();
+        let worst_col = self.column_error.iter().copied().fold(0.0, f64::max);
+        let _ = writeln!(
+            s,
+            "{} states at t = {} s; Jacobian column error estimate at most {:.1e} (relative)",
+            self.state_names.len(),
+            self.t_s,
+            worst_col
+        );
+        let _ = writeln!(
+            s,
+            "{:>3} {:>13} {:>13} {:>11} {:>11} {:>10} {:>9}  participating states",
+            "#", "Re(s) [1/s]", "Im(s) [rad/s]", "f_n [Hz]", "f_d [Hz]", "zeta", "status"
+        );
+        for (k, e) in self.eigen.iter().enumerate() {
+            let status = if e.re > 0.0 {
+                "unstable"
+            } else if e.re < 0.0 {
+                "stable"
+            } else {
+                "neutral"
+            };
+            let p: Vec<String> = e
+                .participation
+                .iter()
+                .take(participants)
+                .map(|&(i, f)| format!("{} {:.2}", self.state_names[i], f))
+                .collect();
+            let _ = writeln!(
+                s,
+                "{:>3} {:>13.6} {:>13.6} {:>11.6} {:>11.6} {:>10.6} {:>9}  {}",
+                k + 1,
+                e.re,
+                e.im,
+                e.freq_hz,
+                e.damped_freq_hz,
+                e.damping_ratio,
+                status,
+                p.join(", ")
+            );
+        }
+        s
+    }
+}
+
+/// Linearizes `sys` about its initial state at `t_s`.
+pub fn linearize(sys: &System, t_s: f64) -> Result<Linearization, StabilityError> {
+    let x0 = sys.initial_state();
+    let residual = sys.derivatives(t_s, &x0)?;
+    let (a, steps, column_error) = jacobian(sys, t_s, &x0)?;
+    let eigen = eigen(&a)?;
+    Ok(Linearization {
+        t_s,
+        state_names: sys.state_names(),
+        x0,
+        residual,
+        a,
+        steps,
+        column_error,
+        eigen,
+    })
+}
+
+/// A Jacobian, the step used for each column and each column's error estimate.
+pub type Jacobian = (DMatrix<f64>, Vec<f64>, Vec<f64>);
+
+/// The Jacobian dF/dx at (t_s, x0), the step per state and each column's error estimate.
+pub fn jacobian(sys: &System, t_s: f64, x0: &[f64]) -> Result<Jacobian, StabilityError> {
+    let n = x0.len();
+    let mut a = DMatrix::zeros(n, n);
+    let mut steps = vec![0.0; n];
+    let mut errs = vec![0.0; n];
+    let mut x = x0.to_vec();
+    for j in 0..n {
+        let scale = x0[j].abs().max(1.0);
+        let mut cols: Vec<(f64, Vec<f64>)> = Vec::new();
+        for k in 2..=9 {
+            let h = scale * 10f64.powi(-k);
+            // A step that is exactly representable around x0, so x+ - x- is 2h.
+            let xp = x0[j] + h;
+            let hp = xp - x0[j];
+            x[j] = x0[j] + hp;
+            let fp = sys.derivatives(t_s, &x)?;
+            x[j] = x0[j] - hp;
+            let fm = sys.derivatives(t_s, &x)?;
+            x[j] = x0[j];
+            let c: Vec<f64> = fp
+                .iter()
+                .zip(&fm)
+                .map(|(p, m)| (p - m) / (2.0 * hp))
+                .collect();
+            cols.push((hp, c));
+        }
+        let norm = |v: &[f64]| v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        let mut best = (f64::INFINITY, 0usize);
+        for k in 0..cols.len() - 1 {
+            let d: Vec<f64> = cols[k]
+                .1
+                .iter()
+                .zip(&cols[k + 1].1)
+                .map(|(p, q)| p - q)
+                .collect();
+            let e = norm(&d);
+            if e < best.0 {
+                best = (e, k);
+            }
+        }
+        let (h, c) = &cols[best.1];
+        let cn = norm(c);
+        errs[j] = if cn > 0.0 { best.0 / cn } else { 0.0 };
+        steps[j] = *h;
+        for i in 0..n {
+            // Exact zeros stay zero: round-off of a state's own update must not couple
+            // it to one it does not depend on.
+            a[(i, j)] = if c[i].abs() <= 1e-13 * cn { 0.0 } else { c[i] };
+        }
+        if cn == 0.0 {
+            for i in 0..n {
+                a[(i, j)] = 0.0;
+            }
+        }
+    }
+    Ok((a, steps, errs))
+}
+
+/// Eigenvalues of `a` with participation factors, by increasing natural frequency
+/// (conjugate pairs once, Im >= 0).
+pub fn eigen(a: &DMatrix<f64>) -> Result<Vec<Eigen>, StabilityError> {
+    let n = a.nrows();
+    if n == 0 {
+        return Ok(Vec::new());
+    }
+    if a.iter().any(|v| !v.is_finite()) {
+        return Err(StabilityError::Linear(
+            "the Jacobian has a non-finite entry".into(),
+        ));
+    }
+    let mut b = a.clone();
+    balance(&mut b);
+    let lambdas = b.clone().complex_eigenvalues();
+    let ac: DMatrix<Complex<f64>> = a.map(|v| Complex::new(v, 0.0));
+    let at: DMatrix<Complex<f64>> = ac.transpose();
+    let norm_a = a.iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-300);
+    let mut out = Vec::new();
+    for l in lambdas.iter() {
+        if l.im < 0.0 {
+            continue;
+        }
+        let l = if l.im.abs() <= 1e-12 * norm_a {
+            Complex::new(l.re, 0.0)
+        } else {
+            *l
+        };
+        let v = inverse_iteration(&ac, l, norm_a);
+        let w = inverse_iteration(&at, l, norm_a);
+        let mut p: Vec<(usize, f64)> = (0..n).map(|i| (i, (w[i] * v[i]).norm())).collect();
+        let sum: f64 = p.iter().map(|x| x.1).sum();
+        if sum > 0.0 {
+            for x in &mut p {
+                x.1 /= sum;
+            }
+        }
+        p.sort_by(|a, b| b.1.total_cmp(&a.1));
+        p.retain(|x| x.1 > 0.0);
+        let mag = l.norm();
+        out.push(Eigen {
+            re: l.re,
+            im: l.im,
+            freq_hz: mag / (2.0 * PI),
+            damped_freq_hz: l.im / (2.0 * PI),
+            damping_ratio: if mag > 0.0 { -l.re / mag } else { 1.0 },
+            participation: p,
+        });
+    }
+    out.sort_by(|a, b| a.freq_hz.total_cmp(&b.freq_hz));
+    Ok(out)
+}
+
+/// An eigenvector of `m` for the eigenvalue near `l`, normalized (max-norm 1).
+fn inverse_iteration(
+    m: &DMatrix<Complex<f64>>,
+    l: Complex<f64>,
+    scale: f64,
+) -> DVector<Complex<f64>> {
+    let n = m.nrows();
+    // Shift slightly off the eigenvalue so that the matrix is invertible.
+    let shift = l + Complex::new(1e-9 * scale, 1e-9 * scale);
+    let mut s = m.clone();
+    for i in 0..n {
+        s[(i, i)] -= shift;
+    }
+    let lu = s.lu();
+    let mut v = DVector::from_fn(n, |i, _| Complex::new(1.0 + 0.1 * i as f64, 0.0));
+    for _ in 0..3 {
+        match lu.solve(&v) {
+            Some(x) => {
+                let mx = x.iter().fold(0.0f64, |a, c| a.max(c.norm()));
+                if !(mx.is_finite() && mx > 0.0) {
+                    break;
+                }
+                v = x / Complex::new(mx, 0.0);
+            }
+            None => break,
+        }
+    }
+    v
+}
+
+/// Balances `a` in place by diagonal similarity (powers of 2; Parlett & Reinsch), so the
+/// eigenvalues of states of very different scales come out accurately.
+fn balance(a: &mut DMatrix<f64>) {
+    let n = a.nrows();
+    let mut done = false;
+    let mut passes = 0;
+    while !done && passes < 100 {
+        done = true;
+        passes += 1;
+        for i in 0..n {
+            let mut c = 0.0;
+            let mut r = 0.0;
+            for j in 0..n {
+                if j != i {
+                    c += a[(j, i)].abs();
+                    r += a[(i, j)].abs();
+                }
+            }
+            if c == 0.0 || r == 0.0 {
+                continue;
+            }
+            let s = c + r;
+            let mut f = 1.0;
+            let (mut cc, mut rr) = (c, r);
+            while cc < rr / 2.0 {
+                f *= 2.0;
+                cc *= 2.0;
+                rr /= 2.0;
+            }
+            while cc > rr * 2.0 {
+                f /= 2.0;
+                cc /= 2.0;
+                rr *= 2.0;
+            }
+            if (cc + rr) < 0.95 * s {
+                done = false;
+                for j in 0..n {
+                    a[(i, j)] /= f;
+                    a[(j, i)] *= f;
+                }
+            }
+        }
+    }
+}

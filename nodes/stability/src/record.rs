@@ -1,0 +1,217 @@
+//! Numeric channels of an asesim recording (MCAP, JSON messages), on the step grid.
+//!
+//! Every numeric field of every topic becomes one channel named `/node/port:field`
+//! (array elements `field[i]`, nested fields `a.b`). Only step-boundary samples are
+//! kept (the last message at each `t0 + k dt`, which is stage 1 of step k when RK4
+//! stages were recorded too). A file still being written, or cut short, is read up to
+//! its last complete record, so a run in progress can be assessed.
+
+use crate::StabilityError;
+use mcap::records::Record;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Sampled channels of one recording, all of one length on one time grid.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Series {
+    pub path: PathBuf,
+    /// Time of sample 0, s.
+    pub t0_s: f64,
+    /// Sample spacing (the run's step), s.
+    pub dt_s: f64,
+    /// Channel names, `/node/port:field`, sorted.
+    pub names: Vec<String>,
+    /// data[c][k]: channel c at sample k.
+    pub data: Vec<Vec<f64>>,
+    /// Set when the file ended early (a run in progress or cut short).
+    pub truncated: Option<String>,
+}
+
+impl Series {
+    /// Number of samples per channel.
+    pub fn len(&self) -> usize {
+        self.data.first().map_or(0, Vec::len)
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Time of sample `k`, s.
+    pub fn time(&self, k: usize) -> f64 {
+        self.t0_s + k as f64 * self.dt_s
+    }
+
+    /// Channels matching `spec`: `/node/port:field` exactly, or `/node/port` for every
+    /// field of that topic (the leading slash optional). The error lists the channels.
+    pub fn select(&self, spec: &str) -> Result<Vec<usize>, StabilityError> {
+        let s = if spec.starts_with('/') {
+            spec.to_owned()
+        } else {
+            format!("/{spec}")
+        };
+        let hits: Vec<usize> = if s.contains(':') {
+            self.names
+                .iter()
+                .position(|n| *n == s)
+                .into_iter()
+                .collect()
+        } else {
+            let prefix = format!("{s}:");
+            (0..self.names.len())
+                .filter(|&i| self.names[i].starts_with(&prefix))
+                .collect()
+        };
+        if hits.is_empty() {
+            return Err(StabilityError::UnknownChannel {
+                channel: spec.to_owned(),
+                path: self.path.clone(),
+                known: self.names.clone(),
+            });
+        }
+        Ok(hits)
+    }
+}
+
+/// Reads the numeric channels of the recording at `path`.
+pub fn read(path: &Path) -> Result<Series, StabilityError> {
+    let bytes = std::fs::read(path).map_err(|e| StabilityError::Recording {
+        path: path.to_owned(),
+        message: format!("cannot read: {e}"),
+    })?;
+    from_bytes(path, &bytes)
+}
+
+/// Reads numeric channels from a recording held in memory.
+pub fn from_bytes(path: &Path, bytes: &[u8]) -> Result<Series, StabilityError> {
+    let bad = |message: String| StabilityError::Recording {
+        path: path.to_owned(),
+        message,
+    };
+    let options = mcap::read::Options::IgnoreEndMagic.into();
+    let reader = mcap::read::ChunkFlattener::new_with_options(bytes, options)
+        .map_err(|e| bad(format!("not an MCAP file: {e}")))?;
+    let mut topics: BTreeMap<u16, String> = BTreeMap::new();
+    let mut meta: BTreeMap<String, String> = BTreeMap::new();
+    let mut msgs: BTreeMap<String, BTreeMap<u64, Vec<u8>>> = BTreeMap::new();
+    let mut truncated = None;
+    let mut data_end = false;
+    for r in reader {
+        let r = match r {
+            Ok(r) => r,
+            Err(e) => {
+                truncated = Some(format!("the file ends early ({e})"));
+                break;
+            }
+        };
+        match r {
+            Record::Channel(c) => {
+                topics.insert(c.id, c.topic);
+            }
+            Record::Metadata(m) if m.name == "asesim" => meta = m.metadata,
+            Record::Message { header, data } => {
+                if let Some(t) = topics.get(&header.channel_id) {
+                    // The last message at a time wins: stage 1 of step k comes after
+                    // stage 4 of step k - 1, which has the same time.
+                    msgs.entry(t.clone())
+                        .or_default()
+                        .insert(header.log_time, data.into_owned());
+                }
+            }
+            Record::DataEnd(_) => data_end = true,
+            _ => {}
+        }
+    }
+    if truncated.is_none() && !data_end {
+        truncated = Some("the file has no data-end record (a run in progress?)".into());
+    }
+    let num = |k: &str| meta.get(k).and_then(|v| v.parse::<f64>().ok());
+    let (t0_s, dt_s) = match (num("t0_s"), num("dt_s")) {
+        (Some(t0), Some(dt)) if dt > 0.0 => (t0, dt),
+        _ => {
+            return Err(bad(
+                "no 'asesim' metadata with t0_s and dt_s: not an asesim recording".into(),
+            ))
+        }
+    };
+    let mut names = Vec::new();
+    let mut data: Vec<Vec<f64>> = Vec::new();
+    let mut len = usize::MAX;
+    for (topic, by_time) in &msgs {
+        let mut fields: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+        let mut k_expected = 0usize;
+        for (&t_ns, bytes) in by_time {
+            let t_s = t_ns as f64 * 1e-9;
+            let kf = (t_s - t0_s.max(0.0)) / dt_s;
+            let k = kf.round();
+            // Off-grid times are intermediate RK4 stages.
+            if (kf - k).abs() > 1e-3 || k < 0.0 {
+                continue;
+            }
+            if k as usize != k_expected {
+                break;
+            }
+            let v: serde_json::Value = serde_json::from_slice(bytes)
+                .map_err(|e| bad(format!("{topic} at t = {t_s} s: bad JSON: {e}")))?;
+            let mut flat = Vec::new();
+            flatten("", &v, &mut flat);
+            for (f, x) in flat {
+                let col = fields.entry(f).or_default();
+                if col.len() == k_expected {
+                    col.push(x);
+                }
+            }
+            k_expected += 1;
+        }
+        for (f, col) in fields {
+            if col.len() != k_expected {
+                continue;
+            }
+            len = len.min(col.len());
+            names.push(format!("{topic}:{f}"));
+            data.push(col);
+        }
+    }
+    if names.is_empty() {
+        return Err(bad("the recording has no numeric channel".into()));
+    }
+    for c in &mut data {
+        c.truncate(len);
+    }
+    Ok(Series {
+        path: path.to_owned(),
+        t0_s,
+        dt_s,
+        names,
+        data,
+        truncated,
+    })
+}
+
+fn flatten(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, f64)>) {
+    match v {
+        serde_json::Value::Number(n) => {
+            if let Some(x) = n.as_f64() {
+                out.push((prefix.to_owned(), x));
+            }
+        }
+        // serde_json writes a non-finite f64 as null.
+        serde_json::Value::Null => out.push((prefix.to_owned(), f64::NAN)),
+        serde_json::Value::Object(m) => {
+            for (k, x) in m {
+                let name = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                flatten(&name, x, out);
+            }
+        }
+        serde_json::Value::Array(a) => {
+            for (i, x) in a.iter().enumerate() {
+                flatten(&format!("{prefix}[{i}]"), x, out);
+            }
+        }
+        _ => {}
+    }
+}

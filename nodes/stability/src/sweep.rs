@@ -1,0 +1,657 @@
+//! Parameter sweeps: one scenario run in-process at each value of a parameter, in
+//! parallel over the machine's cores, the damping of the least damped mode identified
+//! from each run and the linearized eigenvalues of the same model beside it; the
+//! stability boundary found by bisection on the identified damping (several points per
+//! round, one per core) and on the linearized one.
+//!
+//! A parameter path is `run.dt_s` / `run.t_end_s` / `run.t0_s`, or
+//! `NODE.params.FIELD[.SUBFIELD...]` (a field the module accepts, even if the scenario
+//! leaves it at its default).
+
+use crate::assess::{assess_signals, AssessOptions, AssessedMode};
+use crate::linearize::{linearize, Eigen};
+use crate::StabilityError;
+use lockstep::linear::System;
+use lockstep::scenario::{load_toml, ScenarioFile};
+use lockstep::{Discipline, InProcess, Scenario, Sink};
+use msgs::Payload;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+/// `PATH=from..to[:n]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Vary {
+    pub path: String,
+    pub from: f64,
+    pub to: f64,
+    pub n: usize,
+}
+
+impl std::str::FromStr for Vary {
+    type Err = StabilityError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let bad =
+            |m: &str| StabilityError::Vary(format!("'{s}': {m} (expected PATH=from..to[:n])"));
+        let (path, range) = s.split_once('=').ok_or_else(|| bad("no '='"))?;
+        let (range, n) = match range.split_once(':') {
+            Some((r, n)) => (
+                r,
+                n.trim()
+                    .parse::<usize>()
+                    .map_err(|_| bad("the point count after ':' is not a whole number"))?,
+            ),
+            None => (range, 11),
+        };
+        let (a, b) = range
+            .split_once("..")
+            .ok_or_else(|| bad("no '..' in the range"))?;
+        let from: f64 = a
+            .trim()
+            .parse()
+            .map_err(|_| bad("'from' is not a number"))?;
+        let to: f64 = b.trim().parse().map_err(|_| bad("'to' is not a number"))?;
+        if !(from.is_finite() && to.is_finite()) || from == to {
+            return Err(bad("the range must be two different finite numbers"));
+        }
+        if n < 2 {
+            return Err(bad("at least 2 points"));
+        }
+        Ok(Self {
+            path: path.trim().to_owned(),
+            from,
+            to,
+            n,
+        })
+    }
+}
+
+impl Vary {
+    pub fn values(&self) -> Vec<f64> {
+        (0..self.n)
+            .map(|i| self.from + (self.to - self.from) * i as f64 / (self.n - 1) as f64)
+            .collect()
+    }
+}
+
+/// Sets the parameter at `path` of `file` to `value`. The error names the path and
+/// says what exists there.
+pub fn apply(file: &mut ScenarioFile, path: &str, value: f64) -> Result<(), StabilityError> {
+    let parts: Vec<&str> = path.split('.').collect();
+    let bad = |m: String| StabilityError::Path {
+        path: path.to_owned(),
+        message: m,
+    };
+    match parts.as_slice() {
+        ["run", "dt_s"] => file.run.dt_s = value,
+        ["run", "t_end_s"] => file.run.t_end_s = value,
+        ["run", "t0_s"] => file.run.t0_s = value,
+        ["run", other] => {
+            return Err(bad(format!(
+                "run has no numeric field '{other}' (it has: dt_s, t_end_s, t0_s)"
+            )))
+        }
+        [node, "params", fields @ ..] if !fields.is_empty() => {
+            let names: Vec<String> = file.node.iter().map(|n| n.name.clone()).collect();
+            let Some(n) = file.node.iter_mut().find(|n| n.name == *node) else {
+                return Err(bad(format!(
+                    "no node '{node}' (nodes: {})",
+                    names.join(", ")
+                )));
+            };
+            let mut table = &mut n.params;
+            for (i, f) in fields.iter().enumerate() {
+                if i + 1 == fields.len() {
+                    let v = match table.get(*f) {
+                        // Keep integers integers, so that integer fields still parse.
+                        Some(toml::Value::Integer(_)) if value.fract() == 0.0 => {
+                            toml::Value::Integer(value as i64)
+                        }
+                        Some(toml::Value::Integer(_) | toml::Value::Float(_)) | None => {
+                            toml::Value::Float(value)
+                        }
+                        Some(other) => {
+                            return Err(bad(format!(
+                                "the field holds a {}, not a number",
+                                other.type_str()
+                            )))
+                        }
+                    };
+                    table.insert((*f).to_owned(), v);
+                } else {
+                    let entry = table
+                        .entry((*f).to_owned())
+                        .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+                    let Some(t) = entry.as_table_mut() else {
+                        return Err(bad(format!("'{f}' is not a table")));
+                    };
+                    table = t;
+                }
+            }
+        }
+        _ => {
+            return Err(bad(
+                "expected run.dt_s, run.t_end_s, run.t0_s or NODE.params.FIELD".into(),
+            ))
+        }
+    }
+    Ok(())
+}
+
+/// The scenario at `path` with the parameter set; a field the module does not accept
+/// is reported against the path.
+pub fn scenario_with(
+    path: &Path,
+    base: &(ScenarioFile, String),
+    vary_path: &str,
+    value: f64,
+    disciplines: &[Discipline],
+) -> Result<Scenario, StabilityError> {
+    let mut f = base.0.clone();
+    apply(&mut f, vary_path, value)?;
+    Scenario::from_file(path, base.1.clone(), f, disciplines).map_err(|e| {
+        if e.message.contains("unknown field") {
+            StabilityError::Path {
+                path: vary_path.to_owned(),
+                message: format!("names no field the module accepts: {e}"),
+            }
+        } else {
+            StabilityError::Config(e)
+        }
+    })
+}
+
+/// Options of a sweep.
+#[derive(Debug, Clone)]
+pub struct SweepOptions {
+    /// Channels to identify from (`/node/port:field` or `/node/port`; empty = all).
+    pub channels: Vec<String>,
+    pub assess: AssessOptions,
+    /// Relative width to which the boundary is bisected.
+    pub tol_rel: f64,
+    /// Worker threads (default: the machine's cores).
+    pub threads: usize,
+    /// Linearize every point too.
+    pub linearize: bool,
+}
+
+impl Default for SweepOptions {
+    fn default() -> Self {
+        Self {
+            channels: Vec::new(),
+            assess: AssessOptions::default(),
+            tol_rel: 1e-3,
+            threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            linearize: true,
+        }
+    }
+}
+
+/// One point of a sweep.
+#[derive(Debug, Clone)]
+pub struct Point {
+    pub value: f64,
+    /// The least damped oscillatory mode identified from the run.
+    pub identified: Option<AssessedMode>,
+    /// Why identification gave nothing, if it did not.
+    pub note: Option<String>,
+    /// The linearized eigenvalues (at the scenario's initial state).
+    pub eigen: Vec<Eigen>,
+}
+
+impl Point {
+    pub fn linear_least_damped(&self) -> Option<&Eigen> {
+        self.eigen
+            .iter()
+            .filter(|e| e.is_oscillatory())
+            .min_by(|a, b| a.damping_ratio.total_cmp(&b.damping_ratio))
+    }
+}
+
+/// A stability boundary.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Boundary {
+    /// Midpoint of the final bracket.
+    pub value: f64,
+    pub lo: f64,
+    pub hi: f64,
+    /// Runs the bisection took.
+    pub runs: usize,
+}
+
+/// The result of a sweep.
+#[derive(Debug, Clone)]
+pub struct Sweep {
+    pub path: String,
+    pub points: Vec<Point>,
+    /// From the identified damping (time domain).
+    pub boundary: Option<Boundary>,
+    /// From the linearized eigenvalues.
+    pub linear_boundary: Option<f64>,
+}
+
+/// (node, port) -> (topic, the selected fields or None for all).
+type Wanted = BTreeMap<(usize, usize), (String, Option<Vec<String>>)>;
+
+/// Records the selected numeric fields at every step boundary.
+struct Capture {
+    want: Wanted,
+    names: Vec<String>,
+    index: BTreeMap<String, usize>,
+    data: Vec<Vec<f64>>,
+}
+
+impl Sink for Capture {
+    fn message(
+        &mut self,
+        node: usize,
+        port: usize,
+        step: u64,
+        stage: u8,
+        p: &Payload,
+    ) -> Result<(), String> {
+        if stage != 1 {
+            return Ok(());
+        }
+        let Some((prefix, fields)) = self.want.get(&(node, port)) else {
+            return Ok(());
+        };
+        for (f, v) in p.numeric_fields() {
+            if let Some(sel) = fields {
+                if !sel.contains(&f) {
+                    continue;
+                }
+            }
+            let name = format!("{prefix}:{f}");
+            let i = match self.index.get(&name) {
+                Some(&i) => i,
+                None => {
+                    if step != 0 {
+                        continue;
+                    }
+                    self.names.push(name.clone());
+                    self.data.push(Vec::new());
+                    self.index.insert(name, self.data.len() - 1);
+                    self.data.len() - 1
+                }
+            };
+            self.data[i].push(v);
+        }
+        Ok(())
+    }
+}
+
+fn capture_for(s: &Scenario, channels: &[String]) -> Result<Capture, StabilityError> {
+    let mut want: Wanted = BTreeMap::new();
+    let all: Vec<String> = s
+        .channels()
+        .iter()
+        .map(|(n, p, _)| format!("/{n}/{p}"))
+        .collect();
+    for (ni, n) in s.nodes.iter().enumerate() {
+        for (pi, o) in n.outputs.iter().enumerate() {
+            let topic = format!("/{}/{}", n.config.name, o.name);
+            if channels.is_empty() {
+                want.insert((ni, pi), (topic, None));
+                continue;
+            }
+            for c in channels {
+                let c = if c.starts_with('/') {
+                    c.clone()
+                } else {
+                    format!("/{c}")
+                };
+                let (t, f) = match c.split_once(':') {
+                    Some((t, f)) => (t.to_owned(), Some(f.to_owned())),
+                    None => (c.clone(), None),
+                };
+                if t != topic {
+                    continue;
+                }
+                let e = want
+                    .entry((ni, pi))
+                    .or_insert_with(|| (topic.clone(), Some(Vec::new())));
+                match (f, &mut e.1) {
+                    (Some(f), Some(v)) => v.push(f),
+                    (None, sel) => *sel = None,
+                    _ => {}
+                }
+            }
+        }
+    }
+    for c in channels {
+        let c2 = if c.starts_with('/') {
+            c.clone()
+        } else {
+            format!("/{c}")
+        };
+        let t = c2.split_once(':').map_or(c2.as_str(), |x| x.0);
+        if !all.iter().any(|a| a == t) {
+            return Err(StabilityError::UnknownChannel {
+                channel: c.clone(),
+                path: s.path.clone(),
+                known: all,
+            });
+        }
+    }
+    Ok(Capture {
+        want,
+        names: Vec::new(),
+        index: BTreeMap::new(),
+        data: Vec::new(),
+    })
+}
+
+/// Runs one point: the identified least damped mode and the linearized eigenvalues.
+pub fn run_point(s: &Scenario, value: f64, opts: &SweepOptions) -> Result<Point, StabilityError> {
+    let mut cap = capture_for(s, &opts.channels)?;
+    InProcess::new(s)?.run(&mut cap)?;
+    // Channels that do not vary carry no mode (and only slow the fit).
+    let mut names = Vec::new();
+    let mut sig: Vec<&[f64]> = Vec::new();
+    for (n, d) in cap.names.iter().zip(&cap.data) {
+        let (lo, hi) = d
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+                (a.min(*x), b.max(*x))
+            });
+        if hi - lo > 1e-12 * hi.abs().max(lo.abs()) {
+            names.push(n.clone());
+            sig.push(d);
+        }
+    }
+    let dt = s.run().dt_s;
+    let mut note = None;
+    let identified = if sig.is_empty() {
+        note = Some("no selected channel varies".to_owned());
+        None
+    } else {
+        let n = sig[0].len();
+        let (k0, k1) = match opts.assess.window {
+            Some((a, b)) => (
+                (((a - s.run().t0_s) / dt).ceil().max(0.0) as usize).min(n),
+                ((((b - s.run().t0_s) / dt).floor() as usize) + 1).min(n),
+            ),
+            None => (0, n),
+        };
+        let win: Vec<&[f64]> = sig.iter().map(|x| &x[k0..k1.max(k0)]).collect();
+        match assess_signals(&names, &win, dt, &opts.assess) {
+            Ok(a) => {
+                let m = a.least_damped().cloned();
+                if m.is_none() {
+                    note = Some("no oscillatory mode identified".into());
+                }
+                m
+            }
+            Err(e) => {
+                note = Some(e.to_string());
+                None
+            }
+        }
+    };
+    let eigen = if opts.linearize {
+        let sys = System::new(s)?;
+        linearize(&sys, s.run().t0_s)?.eigen
+    } else {
+        Vec::new()
+    };
+    Ok(Point {
+        value,
+        identified,
+        note,
+        eigen,
+    })
+}
+
+/// Runs `f` over `items` on `threads` threads, results in order.
+fn parallel<T: Sync, R: Send>(items: &[T], threads: usize, f: &(dyn Fn(&T) -> R + Sync)) -> Vec<R> {
+    let next = AtomicUsize::new(0);
+    let out: Mutex<Vec<Option<R>>> = Mutex::new((0..items.len()).map(|_| None).collect());
+    std::thread::scope(|sc| {
+        for _ in 0..threads.clamp(1, items.len().max(1)) {
+            sc.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::SeqCst);
+                if i >= items.len() {
+                    break;
+                }
+                let r = f(&items[i]);
+                if let Ok(mut o) = out.lock() {
+                    o[i] = Some(r);
+                }
+            });
+        }
+    });
+    out.into_inner()
+        .unwrap_or_default()
+        .into_iter()
+        .flatten()
+        .collect()
+}
+
+/// Sweeps `vary` over the scenario at `path`.
+pub fn sweep(
+    path: &Path,
+    vary: &Vary,
+    disciplines: &[Discipline],
+    opts: &SweepOptions,
+) -> Result<Sweep, StabilityError> {
+    let base: (ScenarioFile, String) = load_toml(path)?;
+    let path: PathBuf = path.to_owned();
+    // Check the path once, up front, so that a bad path is one clear error.
+    scenario_with(&path, &base, &vary.path, vary.from, disciplines)?;
+    let eval = |v: &f64| -> Result<Point, StabilityError> {
+        let s = scenario_with(&path, &base, &vary.path, *v, disciplines)?;
+        run_point(&s, *v, opts)
+    };
+    let values = vary.values();
+    let mut points = Vec::with_capacity(values.len());
+    for r in parallel(&values, opts.threads, &eval) {
+        points.push(r?);
+    }
+    let zeta = |p: &Point| p.identified.as_ref().map(|m| m.damping_ratio);
+    // The first sign change of the identified damping along the sweep.
+    let mut boundary = None;
+    for w in points.windows(2) {
+        let (Some(za), Some(zb)) = (zeta(&w[0]), zeta(&w[1])) else {
+            continue;
+        };
+        if (za > 0.0) == (zb > 0.0) {
+            continue;
+        }
+        let (mut lo, mut hi, mut zlo) = (w[0].value, w[1].value, za);
+        let mut runs = 0;
+        let k = opts.threads.max(1);
+        while (hi - lo).abs() > opts.tol_rel * hi.abs().max(lo.abs()) {
+            // k interior points per round, one per core.
+            let xs: Vec<f64> = (1..=k)
+                .map(|i| lo + (hi - lo) * i as f64 / (k + 1) as f64)
+                .collect();
+            let o = SweepOptions {
+                linearize: false,
+                ..opts.clone()
+            };
+            let evalq = |v: &f64| -> Result<Point, StabilityError> {
+                let s = scenario_with(&path, &base, &vary.path, *v, disciplines)?;
+                run_point(&s, *v, &o)
+            };
+            let res = parallel(&xs, k, &evalq);
+            runs += xs.len();
+            let mut new = (lo, hi);
+            let mut prev = lo;
+            let mut found = false;
+            for (x, r) in xs.iter().zip(res) {
+                let z = r?.identified.map(|m| m.damping_ratio).ok_or_else(|| {
+                    StabilityError::Sweep(format!(
+                        "no oscillatory mode identified at {} = {x} during bisection",
+                        vary.path
+                    ))
+                })?;
+                if (z > 0.0) != (zlo > 0.0) {
+                    new = (prev, *x);
+                    found = true;
+                    break;
+                }
+                prev = *x;
+                zlo = z;
+            }
+            if !found {
+                new = (prev, hi);
+            }
+            (lo, hi) = new;
+        }
+        boundary = Some(Boundary {
+            value: 0.5 * (lo + hi),
+            lo,
+            hi,
+            runs,
+        });
+        break;
+    }
+    let linear_boundary = if opts.linearize {
+        linear_crossing(&path, &base, vary, disciplines, &points)?
+    } else {
+        None
+    };
+    Ok(Sweep {
+        path: vary.path.clone(),
+        points,
+        boundary,
+        linear_boundary,
+    })
+}
+
+/// The first zero of the linearized least damping along the sweep, by bisection on the
+/// eigenvalues to 1e-9 relative.
+fn linear_crossing(
+    path: &Path,
+    base: &(ScenarioFile, String),
+    vary: &Vary,
+    disciplines: &[Discipline],
+    points: &[Point],
+) -> Result<Option<f64>, StabilityError> {
+    let z = |v: f64| -> Result<Option<f64>, StabilityError> {
+        let s = scenario_with(path, base, &vary.path, v, disciplines)?;
+        let sys = System::new(&s)?;
+        let l = linearize(&sys, s.run().t0_s)?;
+        Ok(l.least_damped().map(|e| e.damping_ratio))
+    };
+    for w in points.windows(2) {
+        let (Some(a), Some(b)) = (w[0].linear_least_damped(), w[1].linear_least_damped()) else {
+            continue;
+        };
+        if (a.damping_ratio > 0.0) == (b.damping_ratio > 0.0) {
+            continue;
+        }
+        let (mut lo, mut hi, za) = (w[0].value, w[1].value, a.damping_ratio);
+        for _ in 0..60 {
+            if (hi - lo).abs() <= 1e-9 * hi.abs().max(lo.abs()) {
+                break;
+            }
+            let mid = 0.5 * (lo + hi);
+            match z(mid)? {
+                Some(zm) if (zm > 0.0) == (za > 0.0) => lo = mid,
+                Some(_) => hi = mid,
+                None => break,
+            }
+        }
+        return Ok(Some(0.5 * (lo + hi)));
+    }
+    Ok(None)
+}
+
+impl Sweep {
+    /// CSV: one row per point (identified and linearized least damped modes).
+    pub fn csv(&self) -> String {
+        let mut s = format!(
+            "{},ident_freq_hz,ident_damping_ratio,lin_freq_hz,lin_damping_ratio,note\n",
+            self.path
+        );
+        for p in &self.points {
+            let (fi, zi) = p
+                .identified
+                .as_ref()
+                .map_or((String::new(), String::new()), |m| {
+                    (format!("{}", m.freq_hz), format!("{}", m.damping_ratio))
+                });
+            let (fl, zl) = p
+                .linear_least_damped()
+                .map_or((String::new(), String::new()), |e| {
+                    (format!("{}", e.freq_hz), format!("{}", e.damping_ratio))
+                });
+            let note = p.note.clone().unwrap_or_default().replace([',', '\n'], ";");
+            s.push_str(&format!("{},{fi},{zi},{fl},{zl},{note}\n", p.value));
+        }
+        s
+    }
+
+    /// CSV of every oscillatory linearized eigenvalue: value, freq, damping.
+    pub fn eigen_csv(&self) -> String {
+        let mut s = format!(
+            "{},lin_freq_hz,lin_damping_ratio,re_1_s,im_rad_s\n",
+            self.path
+        );
+        for p in &self.points {
+            for e in p.eigen.iter().filter(|e| e.is_oscillatory()) {
+                s.push_str(&format!(
+                    "{},{},{},{},{}\n",
+                    p.value, e.freq_hz, e.damping_ratio, e.re, e.im
+                ));
+            }
+        }
+        s
+    }
+
+    /// The summary `asesim sweep` prints.
+    pub fn summary(&self) -> String {
+        let mut s = format!(
+            "{:>14} {:>12} {:>12} {:>12} {:>12}\n",
+            self.path, "ident f [Hz]", "ident zeta", "lin f [Hz]", "lin zeta"
+        );
+        for p in &self.points {
+            let (fi, zi) = p.identified.as_ref().map_or(("-".into(), "-".into()), |m| {
+                (
+                    format!("{:.6}", m.freq_hz),
+                    format!("{:.6}", m.damping_ratio),
+                )
+            });
+            let (fl, zl) = p
+                .linear_least_damped()
+                .map_or(("-".into(), "-".into()), |e| {
+                    (
+                        format!("{:.6}", e.freq_hz),
+                        format!("{:.6}", e.damping_ratio),
+                    )
+                });
+            let fi: String = fi;
+            let zi: String = zi;
+            s.push_str(&format!(
+                "{:>14.6} {:>12} {:>12} {:>12} {:>12}{}\n",
+                p.value,
+                fi,
+                zi,
+                fl,
+                zl,
+                p.note
+                    .as_ref()
+                    .map(|n| format!("  ({n})"))
+                    .unwrap_or_default()
+            ));
+        }
+        match &self.boundary {
+            Some(b) => s.push_str(&format!(
+                "stability boundary (identified damping = 0): {} = {:.6} (bracket {:.6} .. {:.6}, {} bisection runs)\n",
+                self.path, b.value, b.lo, b.hi, b.runs
+            )),
+            None => s.push_str("no sign change of the identified damping in the sweep\n"),
+        }
+        match self.linear_boundary {
+            Some(v) => s.push_str(&format!(
+                "stability boundary (linearized eigenvalues):  {} = {:.6}\n",
+                self.path, v
+            )),
+            None => s.push_str("no sign change of the linearized damping in the sweep\n"),
+        }
+        s
+    }
+}
