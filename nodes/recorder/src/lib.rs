@@ -10,6 +10,10 @@
 //! `asesim` holds the scenario, the version and the git revision, and metadata
 //! `asesim.end` says how the run ended and how many steps are complete.
 //!
+//! With [`RunMeta::foxglove`] set, Foxglove-native channels (`foxglove.FrameTransform`,
+//! `foxglove.SceneUpdate`, `foxglove.Log`) derived from the recorded payloads are
+//! written beside the raw ones (see [`foxglove`]).
+//!
 //! ```no_run
 //! # fn main() -> Result<(), Box<dyn std::error::Error>> {
 //! use lockstep::{InProcess, Scenario};
@@ -19,6 +23,8 @@
 //! rec.finish(recorder::Ending::Complete)?;
 //! # Ok(()) }
 //! ```
+
+pub mod foxglove;
 
 use lockstep::{Scenario, Sink};
 use mcap::records::{MessageHeader, Metadata};
@@ -51,6 +57,8 @@ pub struct RunMeta {
     pub git_revision: String,
     /// Further resolved configuration (e.g. aircraft files), name -> text.
     pub extra: BTreeMap<String, String>,
+    /// Derive Foxglove channels (3D scene, transforms, log) beside the raw ones.
+    pub foxglove: Option<foxglove::FoxgloveOptions>,
 }
 
 /// How a run ended, written into the `asesim.end` metadata.
@@ -82,6 +90,15 @@ pub struct Recorder {
     /// Steps whose stage-1 messages are all written.
     complete_steps: u64,
     messages: u64,
+    fox: Option<Fox>,
+}
+
+/// The derived Foxglove channels: the deriver and (channel id, sequence) of each.
+struct Fox {
+    deriver: foxglove::Deriver,
+    transforms: Option<(u16, u32)>,
+    scene: Option<(u16, u32)>,
+    log: (u16, u32),
 }
 
 impl std::fmt::Debug for Recorder {
@@ -198,6 +215,70 @@ impl Recorder {
                 });
             }
         }
+        let fox = match &meta.foxglove {
+            None => None,
+            Some(opt) => {
+                let mut sources = Vec::new();
+                for n in &scenario.nodes {
+                    for o in &n.outputs {
+                        sources.push(foxglove::Source {
+                            topic: topic(&n.config.name, &o.name),
+                            kind: o.kind,
+                            module: n.config.module.clone(),
+                        });
+                    }
+                }
+                let start = format!(
+                    "run {run_id} started: {} ({} nodes, dt {} s, steps 0..={})",
+                    scenario.path.display(),
+                    scenario.nodes.len(),
+                    scenario.run().dt_s,
+                    scenario.last_step
+                );
+                let deriver =
+                    foxglove::Deriver::new(opt.clone(), sources, scenario.run().dt_s, start);
+                let mut add = |name: &str, schema: &str, t: &str| -> Result<u16, RecordError> {
+                    let sid = w
+                        .add_schema(name, "jsonschema", schema.as_bytes())
+                        .map_err(mc)?;
+                    let mut md = BTreeMap::new();
+                    md.insert("derived".to_owned(), "foxglove".to_owned());
+                    w.add_channel(sid, t, "json", &md).map_err(mc)
+                };
+                let (transforms, scene) = if deriver.has_scene() {
+                    (
+                        Some((
+                            add(
+                                "foxglove.FrameTransform",
+                                foxglove::FRAME_TRANSFORM_SCHEMA,
+                                foxglove::TRANSFORMS_TOPIC,
+                            )?,
+                            0,
+                        )),
+                        Some((
+                            add(
+                                "foxglove.SceneUpdate",
+                                foxglove::SCENE_UPDATE_SCHEMA,
+                                foxglove::SCENE_TOPIC,
+                            )?,
+                            0,
+                        )),
+                    )
+                } else {
+                    (None, None)
+                };
+                let log = (
+                    add("foxglove.Log", foxglove::LOG_SCHEMA, foxglove::LOG_TOPIC)?,
+                    0,
+                );
+                Some(Fox {
+                    deriver,
+                    transforms,
+                    scene,
+                    log,
+                })
+            }
+        };
         let mut md = BTreeMap::new();
         md.insert(
             "asesim_version".to_owned(),
@@ -238,6 +319,7 @@ impl Recorder {
             last_step: scenario.last_step,
             complete_steps: 0,
             messages: 0,
+            fox,
         })
     }
 
@@ -323,7 +405,7 @@ impl Recorder {
         let Some(w) = self.writer.as_mut() else {
             return Ok(());
         };
-        for (ch, data) in self.channels.iter_mut().zip(slot) {
+        for (ch, data) in self.channels.iter_mut().zip(&slot) {
             let Some(data) = data else { continue };
             w.write_to_known_channel(
                 &MessageHeader {
@@ -332,7 +414,7 @@ impl Recorder {
                     log_time: t_ns,
                     publish_time: t_ns,
                 },
-                &data,
+                data,
             )
             .map_err(|e| RecordError::Mcap {
                 path: self.path.clone(),
@@ -340,6 +422,13 @@ impl Recorder {
             })?;
             ch.sequence = ch.sequence.wrapping_add(1);
             self.messages += 1;
+        }
+        if stage == 1 {
+            if let Some(fox) = self.fox.as_mut() {
+                let refs: Vec<Option<&[u8]>> = slot.iter().map(|d| d.as_deref()).collect();
+                let derived = fox.deriver.step(step, t_ns, &refs);
+                write_derived(w, fox, &self.path, t_ns, derived)?;
+            }
         }
         Ok(())
     }
@@ -361,6 +450,11 @@ impl Recorder {
             path: self.path.clone(),
             message: e.to_string(),
         };
+        if let Some(fox) = self.fox.as_mut() {
+            let derived = fox.deriver.finish(&ending, complete_steps);
+            let t_ns = fox.deriver.last_time_ns();
+            write_derived(&mut w, fox, &self.path, t_ns, derived)?;
+        }
         let mut md = BTreeMap::new();
         let (status, reason) = match &ending {
             Ending::Complete => ("complete", String::new()),
@@ -378,6 +472,44 @@ impl Recorder {
         w.finish().map_err(mc)?;
         Ok(())
     }
+}
+
+/// Writes derived Foxglove messages (all stamped `t_ns`) to their channels.
+fn write_derived(
+    w: &mut Writer<BufWriter<File>>,
+    fox: &mut Fox,
+    path: &Path,
+    t_ns: u64,
+    derived: Vec<(foxglove::Derived, serde_json::Value)>,
+) -> Result<(), RecordError> {
+    for (which, value) in derived {
+        let slot = match which {
+            foxglove::Derived::Transform => fox.transforms.as_mut(),
+            foxglove::Derived::Scene => fox.scene.as_mut(),
+            foxglove::Derived::Log => Some(&mut fox.log),
+        };
+        let Some((id, seq)) = slot else { continue };
+        let data = serde_json::to_vec(&value).map_err(|e| RecordError::Payload {
+            topic: "foxglove".into(),
+            step: 0,
+            message: e.to_string(),
+        })?;
+        w.write_to_known_channel(
+            &MessageHeader {
+                channel_id: *id,
+                sequence: *seq,
+                log_time: t_ns,
+                publish_time: t_ns,
+            },
+            &data,
+        )
+        .map_err(|e| RecordError::Mcap {
+            path: path.to_owned(),
+            message: e.to_string(),
+        })?;
+        *seq = seq.wrapping_add(1);
+    }
+    Ok(())
 }
 
 impl Drop for Recorder {
