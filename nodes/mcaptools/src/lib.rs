@@ -9,6 +9,8 @@
 //!   `field[i]`), units from the field-name suffix in the header (`alpha_rad [rad]`).
 //! - [`compare::compare`] gives per channel and field the largest difference between
 //!   two recordings and where it happens.
+//! - [`foxglove::add_foxglove`] adds the derived Foxglove channels to a recording
+//!   made without them.
 //! - [`plot::plot`] draws time histories (PNG or SVG), one subplot per channel
 //!   selection, all on one time axis.
 //!
@@ -23,6 +25,7 @@
 
 pub mod compare;
 pub mod export;
+pub mod foxglove;
 pub mod plot;
 
 use mcap::records::Record;

@@ -341,3 +341,55 @@ fn a_truncated_file_is_read_up_to_the_cut_and_says_so() {
     assert!(info(&part).contains("WARNING:   the file is truncated"));
     assert_eq!(part.channels, whole.channels);
 }
+
+#[test]
+fn foxglove_channels_added_afterwards_equal_the_recorders() {
+    // The same derivation (recorder::foxglove) run live and over the file: the
+    // transforms and scene must be byte-identical; only the start log line differs.
+    let path = root().join("configs/scenarios/f16_level.toml");
+    let (mut f, text): (ScenarioFile, String) = load_toml(&path).unwrap();
+    f.run.t_end_s = 0.5;
+    let s = Scenario::from_file(&path, text, f, &[rigid::DISCIPLINE, aero::DISCIPLINE]).unwrap();
+    let dir = scratch("addfox");
+    let (plain, live, after) = (
+        dir.join("plain.mcap"),
+        dir.join("live.mcap"),
+        dir.join("after.mcap"),
+    );
+    for (out, fox) in [(&plain, false), (&live, true)] {
+        let meta = recorder::RunMeta {
+            foxglove: fox.then(recorder::foxglove::FoxgloveOptions::default),
+            ..Default::default()
+        };
+        let mut r = recorder::Recorder::create(out, &s, &meta).unwrap();
+        InProcess::new(&s).unwrap().run(&mut r).unwrap();
+        r.finish(recorder::Ending::Complete).unwrap();
+    }
+    let n = foxglove::add_foxglove(
+        &Recording::open(&plain).unwrap(),
+        &after,
+        &Default::default(),
+    )
+    .unwrap();
+    let (a, b) = (
+        Recording::open(&live).unwrap(),
+        Recording::open(&after).unwrap(),
+    );
+    assert!(b.truncated.is_none());
+    let derived = |r: &Recording, topic: &str| -> Vec<(u64, Vec<u8>)> {
+        let c = r.channel(topic).unwrap();
+        r.messages_of(c)
+            .map(|m| (m.log_time_ns, m.data.clone()))
+            .collect()
+    };
+    for t in ["/foxglove/transforms", "/foxglove/scene"] {
+        assert_eq!(derived(&a, t), derived(&b, t), "{t}");
+    }
+    let logs = derived(&b, "/foxglove/log");
+    assert_eq!(logs.len(), derived(&a, "/foxglove/log").len());
+    assert_eq!(logs.last(), derived(&a, "/foxglove/log").last());
+    assert_eq!(n, 2 * 51 + 6 + logs.len());
+    // The raw channels are copied unchanged.
+    let cmp = compare::compare(&a, &b, &[]).unwrap();
+    assert!(cmp.within(0.0), "{}", cmp.report(0.0));
+}
