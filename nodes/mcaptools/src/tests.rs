@@ -393,3 +393,42 @@ fn foxglove_channels_added_afterwards_equal_the_recorders() {
     let cmp = compare::compare(&a, &b, &[]).unwrap();
     assert!(cmp.within(0.0), "{}", cmp.report(0.0));
 }
+
+#[test]
+fn flight_path_figure_of_the_f16_loop() {
+    // The loop manoeuvre (configs/scenarios/f16_loop.toml, 28 s): side and top view
+    // with outlines, to scale; the file is checked for its size and content and was
+    // looked at (docs/foxglove.md).
+    let path = root().join("configs/scenarios/f16_loop.toml");
+    let d = [rigid::DISCIPLINE, aero::DISCIPLINE, signals::DISCIPLINE];
+    let s = Scenario::load(&path, &d).unwrap();
+    let dir = scratch("loop");
+    let out = dir.join("loop.mcap");
+    let mut r = recorder::Recorder::create(&out, &s, &recorder::RunMeta::default()).unwrap();
+    InProcess::new(&s).unwrap().run(&mut r).unwrap();
+    r.finish(recorder::Ending::Complete).unwrap();
+    let rec = Recording::open(&out).unwrap();
+    let png = dir.join("loop.png");
+    let opt = plot::PlotOptions {
+        subplot_height: 400,
+        ..Default::default()
+    };
+    let size = plot::flight_path(&rec, &png, 8, &opt).unwrap();
+    assert_eq!(size, (1000, 40 + 2 * 400));
+    let bytes = std::fs::read(&png).unwrap();
+    assert_eq!(png_size(&bytes), size);
+    assert!(bytes.len() > 20_000, "{} bytes", bytes.len());
+    let svg = dir.join("loop.svg");
+    plot::flight_path(&rec, &svg, 8, &opt).unwrap();
+    let text = std::fs::read_to_string(&svg).unwrap();
+    // The path in each view plus 4 outline lines per silhouette, 8 silhouettes.
+    assert!(
+        text.matches("<polyline").count() >= 2 + 2 * 4 * 8,
+        "{}",
+        text.matches("<polyline").count()
+    );
+    // Without a rigid body there is no path to draw, and the error says why.
+    let (_, osc) = recording();
+    let e = plot::flight_path(&Recording::open(osc).unwrap(), &png, 8, &opt).unwrap_err();
+    assert!(e.to_string().contains("no rigid-body channel"), "{e}");
+}
