@@ -404,6 +404,9 @@ fn to_ned(q: [f64; 4], p: [f64; 3]) -> [f64; 3] {
     [0, 1, 2].map(|i| m[0][i] * p[0] + m[1][i] * p[1] + m[2][i] * p[2])
 }
 
+/// A view: NED point -> (horizontal, vertical).
+type Projection = dyn Fn([f64; 3]) -> (f64, f64);
+
 fn draw_path<DB: DrawingBackend>(
     states: &[(f64, [f64; 7])],
     silhouettes: usize,
@@ -419,13 +422,13 @@ fn draw_path<DB: DrawingBackend>(
     // (horizontal, vertical) of a NED point in each view.
     let side = |p: [f64; 3]| (p[0], -p[2]);
     let plan = |p: [f64; 3]| (p[0], p[1]);
-    let views: [(&str, &str, &dyn Fn([f64; 3]) -> (f64, f64)); 2] = [
+    let views: [(&str, &str, &Projection); 2] = [
         ("side view", "altitude [m]", &side),
         ("top view", "east [m]", &plan),
     ];
     // One scale for both views, from the larger extent.
     let pos = |s: &[f64; 7]| [s[0], s[1], s[2]];
-    let extent = |f: &dyn Fn([f64; 3]) -> (f64, f64)| {
+    let extent = |f: &Projection| {
         let pts: Vec<(f64, f64)> = states.iter().map(|s| f(pos(&s.1))).collect();
         let lo = pts.iter().fold((f64::INFINITY, f64::INFINITY), |a, p| {
             (a.0.min(p.0), a.1.min(p.1))
