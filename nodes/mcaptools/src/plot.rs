@@ -457,7 +457,7 @@ fn draw_path<DB: DrawingBackend>(
         })
         .collect();
     for ((name, ylabel, f), area) in views.iter().zip(&areas) {
-        let (lo, hi) = extent(*f);
+        let (lo, hi) = extent(f);
         let pad = 0.08 * span + 15.0 * scale;
         let (w, h) = area.dim_in_pixel();
         // Equal axes: widen the narrower range to the area's aspect.
