@@ -405,7 +405,7 @@ fn to_ned(q: [f64; 4], p: [f64; 3]) -> [f64; 3] {
 }
 
 /// A view: NED point -> (horizontal, vertical).
-type Projection = dyn Fn([f64; 3]) -> (f64, f64);
+type Projection = fn([f64; 3]) -> (f64, f64);
 
 fn draw_path<DB: DrawingBackend>(
     states: &[(f64, [f64; 7])],
@@ -420,15 +420,15 @@ fn draw_path<DB: DrawingBackend>(
     let areas = body.split_evenly((2, 1));
     let (t0, t1) = (states[0].0, states[states.len() - 1].0);
     // (horizontal, vertical) of a NED point in each view.
-    let side = |p: [f64; 3]| (p[0], -p[2]);
-    let plan = |p: [f64; 3]| (p[0], p[1]);
-    let views: [(&str, &str, &Projection); 2] = [
-        ("side view", "altitude [m]", &side),
-        ("top view", "east [m]", &plan),
+    let side: Projection = |p| (p[0], -p[2]);
+    let plan: Projection = |p| (p[0], p[1]);
+    let views: [(&str, &str, Projection); 2] = [
+        ("side view", "altitude [m]", side),
+        ("top view", "east [m]", plan),
     ];
     // One scale for both views, from the larger extent.
     let pos = |s: &[f64; 7]| [s[0], s[1], s[2]];
-    let extent = |f: &Projection| {
+    let extent = |f: Projection| {
         let pts: Vec<(f64, f64)> = states.iter().map(|s| f(pos(&s.1))).collect();
         let lo = pts.iter().fold((f64::INFINITY, f64::INFINITY), |a, p| {
             (a.0.min(p.0), a.1.min(p.1))
@@ -456,7 +456,7 @@ fn draw_path<DB: DrawingBackend>(
             states.partition_point(|s| s.0 < t).min(states.len() - 1)
         })
         .collect();
-    for ((name, ylabel, f), area) in views.iter().zip(&areas) {
+    for (&(name, ylabel, f), area) in views.iter().zip(&areas) {
         let (lo, hi) = extent(f);
         let pad = 0.08 * span + 15.0 * scale;
         let (w, h) = area.dim_in_pixel();
@@ -496,7 +496,7 @@ fn draw_path<DB: DrawingBackend>(
             .x_label_formatter(&fx)
             .y_label_formatter(&fy)
             .x_desc("north [m]")
-            .y_desc(*ylabel)
+            .y_desc(ylabel)
             .label_style(("sans-serif", 13))
             .axis_desc_style(("sans-serif", 14))
             .light_line_style(RGBColor(240, 240, 240))
