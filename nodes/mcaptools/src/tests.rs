@@ -357,11 +357,9 @@ fn foxglove_channels_added_afterwards_equal_the_recorders() {
         dir.join("after.mcap"),
     );
     for (out, fox) in [(&plain, false), (&live, true)] {
-        let meta = recorder::RunMeta {
-            foxglove: fox.then(recorder::foxglove::FoxgloveOptions::default),
-            ..Default::default()
-        };
-        let mut r = recorder::Recorder::create(out, &s, &meta).unwrap();
+        let opt = fox.then(recorder::foxglove::FoxgloveOptions::default);
+        let meta = recorder::RunMeta::default();
+        let mut r = recorder::Recorder::create_with_foxglove(out, &s, &meta, opt.as_ref()).unwrap();
         InProcess::new(&s).unwrap().run(&mut r).unwrap();
         r.finish(recorder::Ending::Complete).unwrap();
     }

@@ -10,7 +10,7 @@
 //! `asesim` holds the scenario, the version and the git revision, and metadata
 //! `asesim.end` says how the run ended and how many steps are complete.
 //!
-//! With [`RunMeta::foxglove`] set, Foxglove-native channels (`foxglove.FrameTransform`,
+//! Created with [`Recorder::create_with_foxglove`], Foxglove-native channels (`foxglove.FrameTransform`,
 //! `foxglove.SceneUpdate`, `foxglove.Log`) derived from the recorded payloads are
 //! written beside the raw ones (see [`foxglove`]).
 //!
@@ -57,8 +57,6 @@ pub struct RunMeta {
     pub git_revision: String,
     /// Further resolved configuration (e.g. aircraft files), name -> text.
     pub extra: BTreeMap<String, String>,
-    /// Derive Foxglove channels (3D scene, transforms, log) beside the raw ones.
-    pub foxglove: Option<foxglove::FoxgloveOptions>,
 }
 
 /// How a run ended, written into the `asesim.end` metadata.
@@ -145,6 +143,17 @@ impl Recorder {
     /// Creates `path` (and its folder) and writes the header, schemas, channels and
     /// metadata of `scenario`.
     pub fn create(path: &Path, scenario: &Scenario, meta: &RunMeta) -> Result<Self, RecordError> {
+        Self::create_with_foxglove(path, scenario, meta, None)
+    }
+
+    /// As [`Recorder::create`], and with `foxglove` set also derives the Foxglove
+    /// channels (3D scene, transforms, log; see [`foxglove`]) beside the raw ones.
+    pub fn create_with_foxglove(
+        path: &Path,
+        scenario: &Scenario,
+        meta: &RunMeta,
+        foxglove: Option<&foxglove::FoxgloveOptions>,
+    ) -> Result<Self, RecordError> {
         let io = |e: std::io::Error| RecordError::Io {
             path: path.to_owned(),
             message: e.to_string(),
@@ -215,7 +224,7 @@ impl Recorder {
                 });
             }
         }
-        let fox = match &meta.foxglove {
+        let fox = match foxglove {
             None => None,
             Some(opt) => {
                 let mut sources = Vec::new();

@@ -34,11 +34,8 @@ fn scenario(file: &str, t_end_s: f64) -> Scenario {
 }
 
 fn record(s: &Scenario, out: &Path, foxglove: bool) {
-    let meta = RunMeta {
-        foxglove: foxglove.then(FoxgloveOptions::default),
-        ..RunMeta::default()
-    };
-    let mut r = Recorder::create(out, s, &meta).unwrap();
+    let opt = foxglove.then(FoxgloveOptions::default);
+    let mut r = Recorder::create_with_foxglove(out, s, &RunMeta::default(), opt.as_ref()).unwrap();
     InProcess::new(s).unwrap().run(&mut r).unwrap();
     r.finish(Ending::Complete).unwrap();
 }
