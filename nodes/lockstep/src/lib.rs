@@ -35,7 +35,8 @@
 //! let mut p = Participant::new("decay", Box::new(Decay), 0.0, 0.1, 10).unwrap();
 //! let mut out = Vec::new();
 //! assert_eq!(p.advance(&mut out).unwrap(), Progress::Finished);
-//! assert_eq!(out.len(), 11);
+//! // Outputs at every stage of steps 0..10, and at step 10 (t_end) once.
+//! assert_eq!(out.len(), 4 * 10 + 1);
 //! assert!((p.state()[0] - (-1.0f64).exp()).abs() < 1e-6);
 //! ```
 
