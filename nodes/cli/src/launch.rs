@@ -191,8 +191,6 @@ pub fn in_process(l: &Launch) -> Result<Outcome> {
         run_id,
         git_revision: recorder::git_revision(l.scenario.parent().unwrap_or(Path::new("."))),
         extra: Default::default(),
-        // No derived Foxglove channels: the recording stays that of the payloads.
-        foxglove: None,
     };
     let t0 = Instant::now();
     let mut rec = Recorder::create(&l.out, &s, &meta)?;

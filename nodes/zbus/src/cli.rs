@@ -100,8 +100,6 @@ pub fn recorder_main(disciplines: &[Discipline]) -> u8 {
                     .clone()
                     .unwrap_or_else(|| recorder::git_revision(&dir)),
                 extra: Default::default(),
-                // No derived Foxglove channels: the recording stays that of the payloads.
-                foxglove: None,
             };
             run_recorder(&s, &id, &cli.out, &meta, &cli.run.zenoh)
                 .with_context(|| format!("recording {}", cli.out.display()))
