@@ -14,8 +14,7 @@ mod dist;
 
 use asesim_tests::{asesim_run, read_mcap, scratch};
 use dist::{
-    assert_prefix, command, free_port, hub_opts, oscillator_variant, peer_opts, reference,
-    Group,
+    assert_prefix, command, free_port, hub_opts, oscillator_variant, peer_opts, reference, Group,
 };
 use msgs::{encode, key, Envelope, MassState, Payload, Topic};
 use std::time::Duration;
@@ -136,18 +135,27 @@ fn a_non_finite_state_stops_the_run_naming_node_state_and_step() {
     let dist = asesim_run(&scen, &d.join("dist.mcap"), &[], Duration::from_secs(60));
     assert!(!dist.status.success(), "{}", dist.stderr);
     let step = non_finite_step(&dist.stderr);
-    for (what, err) in [("in-process", &inproc.stderr), ("distributed", &dist.stderr)] {
+    for (what, err) in [
+        ("in-process", &inproc.stderr),
+        ("distributed", &dist.stderr),
+    ] {
         assert!(
             (err.contains("node 'mass_a'") || err.contains("node 'mass_b'"))
                 && (err.contains("state 'position_m'") || err.contains("state 'velocity_m_s'"))
                 && (err.contains(" is inf") || err.contains(" is NaN") || err.contains(" is -inf")),
             "{what} run said: {err}"
         );
-        assert!(err.contains("dist.mcap") || err.contains("inproc.mcap"), "{what}: {err}");
+        assert!(
+            err.contains("dist.mcap") || err.contains("inproc.mcap"),
+            "{what}: {err}"
+        );
     }
     // Growth ~400x per step from O(1): overflow (1.8e308) after ~118 steps, not at once.
     assert!((100..140).contains(&step), "non-finite at step {step}");
-    assert_eq!(step, step_ip, "distributed and in-process runs fail at different steps");
+    assert_eq!(
+        step, step_ip,
+        "distributed and in-process runs fail at different steps"
+    );
     let a = read_mcap(&d.join("dist.mcap"));
     let b = read_mcap(&d.join("inproc.mcap"));
     for r in [&a, &b] {

@@ -93,7 +93,11 @@ fn kill_mid_run(victim: &str) {
     std::thread::sleep(Duration::from_millis(2000));
     let names: Vec<String> = g.procs.iter().map(|(n, _)| n.clone()).collect();
     for n in names {
-        assert!(g.running(&n), "{n} ended before the fault\n{}", g.all_stderr());
+        assert!(
+            g.running(&n),
+            "{n} ended before the fault\n{}",
+            g.all_stderr()
+        );
     }
     let t = Instant::now();
     kill(g.pid(victim), Signal::SIGKILL).unwrap();
@@ -129,7 +133,10 @@ fn kill_mid_run(victim: &str) {
             "coordinator said: {clock_err}"
         );
         // Detected through liveliness: 2 s is the bound.
-        assert!(took < Duration::from_secs(8), "the run took {took:?} to end");
+        assert!(
+            took < Duration::from_secs(8),
+            "the run took {took:?} to end"
+        );
         // The coordinator names the step the victim had reached (its last heartbeat,
         // at most 100 ms old): every step before it was completed by every node, so
         // every one of them must be in the file.
@@ -189,7 +196,10 @@ fn stop_and_continue_within_the_hang_timeout_changes_nothing() {
     );
     std::thread::sleep(Duration::from_millis(1200));
     for victim in ["coupling", "mass_a", "recorder", "clock"] {
-        assert!(g.running("clock"), "the run ended before {victim} was stopped");
+        assert!(
+            g.running("clock"),
+            "the run ended before {victim} was stopped"
+        );
         kill(g.pid(victim), Signal::SIGSTOP).unwrap();
         std::thread::sleep(Duration::from_millis(600));
         kill(g.pid(victim), Signal::SIGCONT).unwrap();
@@ -264,9 +274,16 @@ fn a_node_started_late_within_the_join_timeout_gives_the_same_result() {
     // missing its hello), nobody starts.
     std::thread::sleep(Duration::from_secs(4));
     for n in ["clock", "recorder", "mass_b", "coupling"] {
-        assert!(g.running(n), "{n} gave up before the late node came\n{}", g.all_stderr());
+        assert!(
+            g.running(n),
+            "{n} gave up before the late node came\n{}",
+            g.all_stderr()
+        );
     }
-    g.spawn("mass_a", command(&scen, run_id, "mass_a", &out, &peer_opts(&hub)));
+    g.spawn(
+        "mass_a",
+        command(&scen, run_id, "mass_a", &out, &peer_opts(&hub)),
+    );
     g.expect_success(Duration::from_secs(90));
     assert_same_payloads(&read_mcap(&out), &full);
     assert_eq!(
@@ -295,7 +312,10 @@ fn two_runs_on_one_network_do_not_see_each_other() {
         } else {
             peer_opts(&hub)
         };
-        g.spawn(&format!("a-{who}"), command(&scen_a, "net-a", who, &out_a, &opts));
+        g.spawn(
+            &format!("a-{who}"),
+            command(&scen_a, "net-a", who, &out_a, &opts),
+        );
         g.spawn(
             &format!("b-{who}"),
             command(&scen_b, "net-b", who, &out_b, &peer_opts(&hub)),

@@ -12,8 +12,8 @@ mod dist;
 
 use asesim_tests::{read_mcap, root, scratch};
 use dist::{
-    assert_same_payloads, command, free_port, hub_opts, oscillator_variant, peer_opts,
-    reference, Group,
+    assert_same_payloads, command, free_port, hub_opts, oscillator_variant, peer_opts, reference,
+    Group,
 };
 use std::process::Command;
 use std::time::Duration;
@@ -37,7 +37,10 @@ fn a_python_coupling_node_gives_the_rust_nodes_recording_byte_for_byte() {
     let out = d.join("run.mcap");
     let hub = format!("tcp/127.0.0.1:{}", free_port());
     let mut g = Group::new(&d);
-    g.spawn("clock", command(&scen, run_id, "clock", &out, &hub_opts(&hub)));
+    g.spawn(
+        "clock",
+        command(&scen, run_id, "clock", &out, &hub_opts(&hub)),
+    );
     for who in ["recorder", "mass_a", "mass_b"] {
         g.spawn(who, command(&scen, run_id, who, &out, &peer_opts(&hub)));
     }

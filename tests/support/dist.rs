@@ -243,7 +243,10 @@ pub fn assert_prefix(partial: &Recording, full: &Recording, complete: usize) {
             mp.len()
         );
         for (i, (x, y)) in mp.iter().zip(mf).enumerate() {
-            assert_eq!(x, y, "{topic}: message {i} differs from the undisturbed run");
+            assert_eq!(
+                x, y,
+                "{topic}: message {i} differs from the undisturbed run"
+            );
         }
     }
 }
