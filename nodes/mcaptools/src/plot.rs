@@ -169,6 +169,30 @@ fn draw<DB: DrawingBackend>(
         if !(y0.is_finite() && y1.is_finite()) {
             (y0, y1) = (-1.0, 1.0);
         }
+        // A variation far below the value's size (a trimmed state drifting by 1e-13)
+        // is drawn about an offset named in the caption, as a plot of the deviation.
+        let offset = if y1 > y0 && y1 - y0 < 1e-6 * y0.abs().max(y1.abs()) {
+            0.5 * (y0 + y1)
+        } else {
+            0.0
+        };
+        let (y0, y1) = (y0 - offset, y1 - offset);
+        // Very small or large numbers are drawn scaled by a power of ten named on the
+        // axis (plotters' tick search, and labels, work best on ordinary magnitudes).
+        let mag = y0.abs().max(y1.abs());
+        let exp = if mag > 0.0 {
+            mag.log10().floor() as i32
+        } else {
+            0
+        };
+        let exp = if (-3..=5).contains(&exp) { 0 } else { exp };
+        let gain = 10f64.powi(-exp);
+        let (y0, y1) = (y0 * gain, y1 * gain);
+        let caption = if offset == 0.0 {
+            topic.clone()
+        } else {
+            format!("{topic}   (values - {offset})")
+        };
         // A constant signal still gets a visible band; otherwise 5 % headroom.
         let pad = if y1 > y0 {
             0.05 * (y1 - y0)
@@ -183,8 +207,13 @@ fn draw<DB: DrawingBackend>(
             }
             _ => String::new(),
         };
+        let y_desc = if exp == 0 {
+            y_desc
+        } else {
+            format!("{y_desc} x 1e{exp}")
+        };
         let mut chart = ChartBuilder::on(area)
-            .caption(topic, ("sans-serif", 16))
+            .caption(caption, ("sans-serif", 16))
             .margin_left(10)
             .margin_right(20)
             .margin_top(4)
@@ -216,7 +245,10 @@ fn draw<DB: DrawingBackend>(
         for (n, (c, pts)) in lines.iter().enumerate() {
             let color = Palette99::pick(n).to_rgba();
             chart
-                .draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(2)))
+                .draw_series(LineSeries::new(
+                    pts.iter().map(|&(t, v)| (t, (v - offset) * gain)),
+                    color.stroke_width(2),
+                ))
                 .map_err(e)?
                 .label(crate::header(c))
                 .legend(move |(x, y)| {
@@ -244,6 +276,14 @@ fn tick_decimals(range: f64) -> usize {
 
 /// A tick label; `-0.00` (a value that rounds to zero from below) reads `0.00`.
 fn tick(v: f64, decimals: usize) -> String {
+    if decimals > 5 {
+        // Past 5 decimals a label no longer fits: 3 significant digits, scientific.
+        return if v == 0.0 {
+            "0".into()
+        } else {
+            format!("{v:.2e}")
+        };
+    }
     let s = format!("{v:.decimals$}");
     match s.strip_prefix('-') {
         Some(r) if r.chars().all(|c| c == '0' || c == '.') => r.to_owned(),
