@@ -2,6 +2,7 @@
 
 mod bench;
 mod launch;
+mod viz;
 
 use anyhow::{bail, Result};
 use clap::{Parser, Subcommand};
@@ -14,7 +15,11 @@ Examples:
   asesim run configs/scenarios/oscillator.toml --in-process
   asesim run configs/scenarios/oscillator.toml --realtime 1 --out recordings/osc.mcap
   asesim check configs/scenarios/*.toml                    # check scenarios without running
-  asesim bench                                             # lockstep benchmark (BENCHMARKS.md)";
+  asesim bench                                             # lockstep benchmark (BENCHMARKS.md)
+  asesim info recordings/oscillator.mcap                   # channels, counts, times, scenario
+  asesim export recordings/oscillator.mcap --csv /tmp/osc  # one CSV per channel
+  asesim plot recordings/oscillator.mcap --channel /mass_a/state:position_m --out fig.png
+  asesim compare a.mcap b.mcap --tol 1e-12                 # exits non-zero above the tolerance";
 
 #[derive(Debug, Parser)]
 #[command(
@@ -63,6 +68,17 @@ enum Cmd {
     /// Benchmark the lockstep: steps per second in-process and distributed, the raw
     /// zenoh round trip, and their ratio.
     Bench(bench::BenchArgs),
+    /// A recording's channels, message counts, time range, scenario and versions.
+    Info(viz::InfoArgs),
+    /// Export channels of a recording as CSV (one file per channel, units in the header).
+    Export(viz::ExportArgs),
+    /// Per channel and field, the largest difference between two recordings and where;
+    /// exits non-zero above the tolerance.
+    Compare(viz::CompareArgs),
+    /// Time-history figure (PNG or SVG) of chosen channels, one subplot each, shared time axis.
+    Plot(viz::PlotArgs),
+    /// Add the Foxglove channels (3D scene, transforms, log) to a recording made without them.
+    Foxglove(viz::FoxgloveArgs),
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -119,6 +135,11 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Cmd::Bench(a) => bench::run(&a),
+        Cmd::Info(a) => viz::info(&a),
+        Cmd::Export(a) => viz::export(&a),
+        Cmd::Compare(a) => viz::compare(&a),
+        Cmd::Plot(a) => viz::plot(&a),
+        Cmd::Foxglove(a) => viz::foxglove(&a),
     }
 }
 
