@@ -1,7 +1,9 @@
 //! `asesim`: the command line of the time-domain aeroservoelastic simulator.
 
 mod bench;
+mod deploy;
 mod launch;
+mod router;
 mod viz;
 
 use anyhow::{bail, Result};
@@ -68,6 +70,12 @@ enum Cmd {
     /// Benchmark the lockstep: steps per second in-process and distributed, the raw
     /// zenoh round trip, and their ratio.
     Bench(bench::BenchArgs),
+    /// A zenoh router, for runs whose processes are zenoh clients (`--mode client
+    /// --connect tcp/HOST:7447`): see docs/distributed.md.
+    Router(router::RouterArgs),
+    /// Run this host's share of a deployment (which process runs on which host, zenoh
+    /// mode and endpoints: separate from the scenario); see docs/distributed.md.
+    Deploy(deploy::DeployArgs),
     /// A recording's channels, message counts, time range, scenario and versions.
     Info(viz::InfoArgs),
     /// Export channels of a recording as CSV (one file per channel, units in the header).
@@ -135,6 +143,8 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Cmd::Bench(a) => bench::run(&a),
+        Cmd::Router(a) => router::run(&a),
+        Cmd::Deploy(a) => deploy::run(&a),
         Cmd::Info(a) => viz::info(&a),
         Cmd::Export(a) => viz::export(&a),
         Cmd::Compare(a) => viz::compare(&a),

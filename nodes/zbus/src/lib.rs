@@ -16,6 +16,41 @@
 //!    `hang_timeout`) makes the coordinator abort the run naming it; every process then
 //!    exits non-zero and the recorder finalizes its file with every completed step.
 //!
+//! # The node protocol, for a node written in another language
+//!
+//! A node is any process that does the following over zenoh (peer or client mode);
+//! `tests/py/coupling_node.py` is a complete one in Python. Keys come from
+//! `msgs::key` (table in the msgs `topics` docs); every message is an envelope in the
+//! layout of the msgs crate docs (schema version 1), with `run_id` the run's id.
+//!
+//! | what | key | payload | envelope stamp | when |
+//! |---|---|---|---|---|
+//! | subscribe | `asesim/{run}/data/{src}/*` for each node `src` it reads from | | | first |
+//! | subscribe | `asesim/{run}/ctl` | `Control` | | first |
+//! | watch liveliness | `asesim/{run}/alive/_clock` (with history) | | | first |
+//! | liveliness token | `asesim/{run}/alive/{node}` | | | after the subscribers |
+//! | heartbeat | `asesim/{run}/status/{node}` | `Status` (its phase, step, stage) | (status.step, 0) | every 100 ms, from its own thread, and at once on a phase change |
+//! | hello | `asesim/{run}/data/{node}/_hello` | `Status` | (0, 0) | every 50 ms until the run starts |
+//! | outputs | `asesim/{run}/data/{node}/{port}` | the port's type | (step, stage) | as the lockstep makes them |
+//!
+//! Publishers use congestion control `Block` (nothing may be dropped) and `express`
+//! (no batching). Phases (`NodePhase`, variant index in brackets): it starts
+//! `Joining` (0); once it has received a hello from every node it reads from it
+//! reports `Ready` (1); on the first `Control::Start` (variant 0: `last_step`,
+//! `granted_step`) after that it reports `Running` (2) and computes. `Control::Grant`
+//! (1) raises the step it may begin; `Control::Abort` (2) means exit non-zero;
+//! `Control::End` (3) means exit 0 if it is `Done` (3), else non-zero. A node that
+//! fails reports `Failed` (4) with `error: Some(text)` and exits non-zero; so does one
+//! whose coordinator's liveliness token goes away.
+//!
+//! The lockstep (see the `lockstep` crate docs): for each step `k` in
+//! `0..=last_step` and each stage `s` in 1..=4 (the last step: stage 1 only), a node
+//! publishes each output once the inputs it depends on have arrived stamped (k, s),
+//! and moves on once it holds every input stamped (k, s). A message stamped with a
+//! stage already done, or twice for one stamp, is a protocol error. A state owner
+//! integrates with the classical RK4 tableau (stage times t_k + {0, 1/2, 1/2, 1} dt);
+//! a pure feedthrough node (no states) only maps inputs to outputs at each stamp.
+//!
 //! ```no_run
 //! # fn main() -> anyhow::Result<()> {
 //! let scenario = lockstep::Scenario::load("configs/scenarios/oscillator.toml".as_ref(), &[oscillator::DISCIPLINE])?;

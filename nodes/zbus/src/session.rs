@@ -26,8 +26,9 @@ pub const HEARTBEAT: Duration = Duration::from_millis(100);
 /// The zenoh options every asesim process takes.
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct ZenohArgs {
-    /// zenoh mode: `peer` (default) or `client` (through a zenoh router).
-    #[arg(long, default_value = "peer")]
+    /// zenoh mode: `peer`, `client` (through a zenoh router) or `router`. Default: the
+    /// mode of --zenoh-config if one is given, else `peer`.
+    #[arg(long, default_value = "", hide_default_value = true)]
     pub mode: String,
     /// An endpoint to connect to, e.g. `tcp/127.0.0.1:7447` (repeatable).
     #[arg(long)]
@@ -56,16 +57,18 @@ impl ZenohArgs {
             c.insert_json5(k, &v)
                 .map_err(|e| anyhow!("zenoh option {k} = {v}: {e}"))
         };
-        // An empty mode (ZenohArgs::default()) means the default, peer.
-        let mode = if self.mode.is_empty() {
-            "peer"
-        } else {
-            self.mode.as_str()
+        // An empty mode (no --mode) means the configuration file's, or else peer.
+        let mode = match (self.mode.as_str(), &self.zenoh_config) {
+            ("", Some(_)) => None,
+            ("", None) => Some("peer"),
+            (m, _) => Some(m),
         };
-        if !matches!(mode, "peer" | "client" | "router") {
-            bail!("--mode must be peer, client or router, got '{mode}'");
+        if let Some(mode) = mode {
+            if !matches!(mode, "peer" | "client" | "router") {
+                bail!("--mode must be peer, client or router, got '{mode}'");
+            }
+            set(&mut c, "mode", format!("{mode:?}"))?;
         }
-        set(&mut c, "mode", format!("{mode:?}"))?;
         if !self.connect.is_empty() {
             set(&mut c, "connect/endpoints", json_list(&self.connect))?;
         }
