@@ -322,8 +322,8 @@ fn a_link_set_down_briefly_changes_nothing() {
 #[test]
 fn the_router_acl_keeps_a_stranger_out_of_the_run() {
     let d = scratch("multihost-acl");
-    // 60 s simulated at 20x: 3 s of wall time, for the stranger to try.
-    let scen = oscillator_variant(&d, "osc.toml", 60.0, &[]);
+    // 100 s simulated at 20x: 5 s of wall time, for the stranger to try.
+    let scen = oscillator_variant(&d, "osc.toml", 100.0, &[]);
     let run_id = "multihost-acl";
     let reference = reference(&scen, run_id, &d.join("ref.mcap"));
     let h = Hosts::new("a");
