@@ -1,9 +1,12 @@
 //! `asesim`: the command line of the time-domain aeroservoelastic simulator.
 
+mod assess;
 mod bench;
 mod deploy;
 mod launch;
+mod linearize;
 mod router;
+mod sweep;
 mod viz;
 
 use anyhow::{bail, Result};
@@ -87,6 +90,15 @@ enum Cmd {
     Plot(viz::PlotArgs),
     /// Add the Foxglove channels (3D scene, transforms, log) to a recording made without them.
     Foxglove(viz::FoxgloveArgs),
+    /// Modes of recorded channels: frequency, damping ratio, amplitude, the channels
+    /// that carry each, stable or not, time to double or halve (matrix pencil / ERA).
+    Assess(assess::AssessArgs),
+    /// Linearize the whole coupled scenario by numerical Jacobian: eigenvalues with
+    /// frequency, damping and the states that participate most.
+    Linearize(linearize::LinearizeArgs),
+    /// Sweep a parameter (in parallel, in-process): identified damping at each point,
+    /// the stability boundary by bisection, CSV and a plot with the eigenvalues.
+    Sweep(sweep::SweepArgs),
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -150,6 +162,9 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Compare(a) => viz::compare(&a),
         Cmd::Plot(a) => viz::plot(&a),
         Cmd::Foxglove(a) => viz::foxglove(&a),
+        Cmd::Assess(a) => assess::run(&a),
+        Cmd::Linearize(a) => linearize::run(&a),
+        Cmd::Sweep(a) => sweep::run(&a),
     }
 }
 

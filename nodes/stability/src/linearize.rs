@@ -227,11 +227,13 @@ pub fn eigen(a: &DMatrix<f64>) -> Result<Vec<Eigen>, StabilityError> {
         if l.im < 0.0 {
             continue;
         }
-        let l = if l.im.abs() <= 1e-12 * norm_a {
-            Complex::new(l.re, 0.0)
-        } else {
-            *l
-        };
+        // Round-off of the eigen-solver: a pole within 1e-10 of the matrix's scale of
+        // an axis is on it (e.g. the zero poles of positions and heading).
+        let tiny = 1e-10 * norm_a;
+        let l = Complex::new(
+            if l.re.abs() <= tiny { 0.0 } else { l.re },
+            if l.im.abs() <= tiny { 0.0 } else { l.im },
+        );
         let v = inverse_iteration(&ac, l, norm_a);
         let w = inverse_iteration(&at, l, norm_a);
         let mut p: Vec<(usize, f64)> = (0..n).map(|i| (i, (w[i] * v[i]).norm())).collect();
