@@ -29,9 +29,17 @@
 //! ```
 //!
 //! For a command line: [`trim::trim_file`] reads a trim request (see
-//! `configs/trim/f16_level_150ms_3000m.toml`), loads the aircraft and trims it;
-//! [`trim::TrimResult::scenario_params`] prints the result as scenario parameters.
-//! A failed trim is [`trim::TrimError::NotConverged`], naming the residual.
+//! `configs/trim/f16_level_150ms_3000m.toml`), loads the aircraft and trims it
+//! ([`trim::trim_request`] does the same for a request built in code);
+//! [`trim::TrimResult::report`] is what `asesim trim REQUEST.toml` prints (state,
+//! controls, residuals) and ends with [`trim::TrimResult::scenario_params`], the result
+//! as scenario parameters. A failed trim is [`trim::TrimError::NotConverged`], naming
+//! the residual. Kinds: wings level, coordinated turn, flat (skid) turn, pull-up.
+//!
+//! Maneuvers: `configs/scenarios/f16_loop.toml`, `f16_barrel_roll.toml` and
+//! `f16_skid_turn.toml` fly the F-16 open loop from the trim of
+//! `configs/trim/f16_maneuver_entry.toml` with pilot schedules from the `inputs`
+//! discipline (`examples/maneuver_probe.rs` prints their time histories).
 //!
 //! The alpha-dot loop: coefficient terms in `alpha_dot_hat` go to the alpha-dot part of
 //! [`msgs::AeroLoads`] (`force_per_alpha_dot_n_s`, `moment_per_alpha_dot_n_m_s`); the

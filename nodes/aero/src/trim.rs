@@ -147,6 +147,14 @@ pub enum TrimError {
         elevator_rad: f64,
         alpha_rad: f64,
     },
+    #[error("trim converged only outside the physical range: {unknown} = {value} (must be within {min}..{max}); residuals below {tolerance:e} there")]
+    Unphysical {
+        unknown: &'static str,
+        value: f64,
+        min: f64,
+        max: f64,
+        tolerance: f64,
+    },
     #[error("trim needs an engine (throttle is an unknown)")]
     NoEngine,
     #[error("bad trim request: {0}")]
@@ -242,6 +250,38 @@ pub fn residuals(ac: &Aircraft, spec: &TrimSpec, z: &[f64; 6]) -> Result<[f64; 6
     ])
 }
 
+/// Names of the unknowns, in order.
+pub const UNKNOWNS: [&str; 6] = [
+    "throttle",
+    "elevator_rad",
+    "aileron_rad",
+    "rudder_rad",
+    "alpha_rad",
+    "beta_rad",
+];
+
+/// The highest power the engine node accepts (its `initial_power_pct` range), percent.
+const MAX_POWER_PCT: f64 = 110.0;
+
+/// Where a trim is physical: a throttle whose power tgear(throttle) is within the engine
+/// node's 0..110 % (the textbook's pull-up trims at throttle 1.023, 105 %), surfaces and
+/// flow angles within +-90 deg (Newton can converge on the tables' extrapolation far
+/// outside them, e.g. a negative throttle and alpha of 457 deg at 20 m/s). The first
+/// unknown outside, with its range.
+fn unphysical(z: &[f64; 6]) -> Option<(usize, f64, f64)> {
+    let right = std::f64::consts::FRAC_PI_2;
+    // tgear is 217.38 t - 117.38 above 0.77: the throttle of the top power.
+    let t_max = (MAX_POWER_PCT + 117.38) / 217.38;
+    (0..6).find_map(|k| {
+        let (lo, hi) = if k == 0 {
+            (0.0, t_max)
+        } else {
+            (-right, right)
+        };
+        (!(lo..=hi).contains(&z[k])).then_some((k, lo, hi))
+    })
+}
+
 fn norm(r: &[f64; 6]) -> f64 {
     r.iter().map(|v| v * v).sum::<f64>().sqrt()
 }
@@ -323,9 +363,23 @@ pub fn trim(ac: &Aircraft, spec: &TrimSpec) -> Result<TrimResult, TrimError> {
             .collect(),
     };
     let mut best: Option<([f64; 6], [f64; 6], usize)> = None;
+    let mut outside: Option<TrimError> = None;
     for z0 in starts {
         let (z, r, it) = newton(ac, spec, z0)?;
-        if r.iter().all(|v| v.abs() < spec.tolerance) {
+        let converged = r.iter().all(|v| v.abs() < spec.tolerance);
+        if converged {
+            if let Some((k, min, max)) = unphysical(&z) {
+                outside.get_or_insert(TrimError::Unphysical {
+                    unknown: UNKNOWNS[k],
+                    value: z[k],
+                    min,
+                    max,
+                    tolerance: spec.tolerance,
+                });
+                continue;
+            }
+        }
+        if converged {
             let f = flight_state(ac, spec, &z);
             return Ok(TrimResult {
                 state: f,
@@ -338,6 +392,9 @@ pub fn trim(ac: &Aircraft, spec: &TrimSpec) -> Result<TrimResult, TrimError> {
         if best.as_ref().is_none_or(|b| norm(&r) < norm(&b.1)) {
             best = Some((z, r, it));
         }
+    }
+    if let (Some(e), None) = (&outside, &best) {
+        return Err(e.clone());
     }
     let (z, r, it) = best.unwrap_or(([0.0; 6], [f64::INFINITY; 6], 0));
     let (k, v) = r.iter().enumerate().fold((0, 0.0f64), |(bk, bv), (k, &v)| {
@@ -395,8 +452,8 @@ pub struct TrimRequest {
 pub enum TrimFileError {
     #[error(transparent)]
     Config(#[from] ConfigError),
-    #[error("{file}: {source}")]
-    Trim { file: String, source: TrimError },
+    #[error("{file}: {error}")]
+    Trim { file: String, error: TrimError },
 }
 
 /// Loads the aircraft of a request file and trims it.
@@ -428,9 +485,9 @@ pub fn trim_request(
     let mut spec = TrimSpec::new(req.flight, req.airspeed_m_s, req.altitude_m);
     spec.heading_rad = req.heading_rad;
     spec.gamma_rad = req.gamma_rad;
-    trim(&ac, &spec).map_err(|source| TrimFileError::Trim {
+    trim(&ac, &spec).map_err(|error| TrimFileError::Trim {
         file: label.to_owned(),
-        source,
+        error,
     })
 }
 

@@ -142,3 +142,21 @@ fn skid_turn_trim_reduces_to_level_flight() {
     assert_eq!(k.state.phi_rad, 0.0);
     assert!(k.state.beta_rad.abs() > 0.05 && k.controls.rudder_rad.abs() > 0.1);
 }
+
+/// Far below the stall speed there is no trim: the solver must say so rather than
+/// return the root it finds on the tables' extrapolation (a negative throttle, alpha
+/// of 457 deg at 20 m/s).
+#[test]
+fn no_trim_below_the_stall() {
+    use aero::trim::{trim_request, TrimError, TrimFileError};
+    let path = root().join("configs/trim/f16_maneuver_entry.toml");
+    let (mut req, _) = trim_file(&path).unwrap();
+    req.airspeed_m_s = 20.0;
+    match trim_request(&req, path.parent().unwrap(), "test") {
+        Err(TrimFileError::Trim {
+            error: TrimError::Unphysical { .. } | TrimError::NotConverged { .. },
+            ..
+        }) => {}
+        other => panic!("{other:?}"),
+    }
+}
