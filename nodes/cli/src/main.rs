@@ -3,6 +3,7 @@
 mod assess;
 mod bench;
 mod deploy;
+mod fcs;
 mod launch;
 mod linearize;
 mod router;
@@ -99,6 +100,9 @@ enum Cmd {
     /// Sweep a parameter (in parallel, in-process): identified damping at each point,
     /// the stability boundary by bisection, CSV and a plot with the eigenvalues.
     Sweep(sweep::SweepArgs),
+    /// Flight-control laws: `asesim fcs bode` prints (and plots) the frequency
+    /// response of a path of a control law.
+    Fcs(fcs::FcsArgs),
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -155,6 +159,7 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Cmd::Bench(a) => bench::run(&a),
+        Cmd::Fcs(a) => fcs::run(&a),
         Cmd::Router(a) => router::run(&a),
         Cmd::Deploy(a) => deploy::run(&a),
         Cmd::Info(a) => viz::info(&a),
