@@ -20,6 +20,7 @@ const ALL: &[Discipline] = &[
     oscillator::DISCIPLINE,
     elastic::DISCIPLINE,
     strip::DISCIPLINE,
+    fcs::DISCIPLINE,
 ];
 
 fn scenario_path(name: &str) -> PathBuf {
@@ -287,4 +288,73 @@ fn sweep_path_errors_name_the_path() {
         assert!(e.contains(want) && e.contains(&vary.path), "{p}: {e}");
     }
     assert!("aero.params.speed_m_s=1..".parse::<Vary>().is_err());
+}
+
+#[test]
+fn missiles_off_roll_loop_boundary_identified_and_linearized() {
+    // The missiles-off check case, rigid roll loop (configs/scenarios/
+    // f16_roll_loop_missiles_off.toml), swept over the flaperons' rolling-moment scale.
+    // Issue 6 item 4: at every point the identified frequency within 0.5 % and damping
+    // within 0.005 of the linearized eigenvalue of the same model. Against
+    // reference/f16/fcs_and_modes.md 2.4 (servo 52 rad/s, 0.7): neutral stability at
+    // 1/|L| = 1/0.392 = 2.551 (|L| to 3 digits read off a 0.01 Hz grid, where |L|
+    // changes by 0.002 per step: 0.5 %; the time-domain bisection adds 0.5 %, README)
+    // and the -180 deg crossing 3.34 Hz (one 0.01 Hz grid step, plus the 0.5 % of an
+    // identified frequency).
+    let vary: Vary = "roll.params.set.lda_scale=2.2..3.0:5".parse().unwrap();
+    let opts = SweepOptions {
+        channels: vec!["/roll/s:values[0]".into()],
+        tol_rel: 1e-3,
+        ..Default::default()
+    };
+    let sw = sweep(
+        &scenario_path("f16_roll_loop_missiles_off.toml"),
+        &vary,
+        ALL,
+        &opts,
+    )
+    .unwrap();
+    eprintln!("{}", sw.summary());
+    for p in &sw.points {
+        let m = p.identified.as_ref().unwrap();
+        let e = p.linear_least_damped().unwrap();
+        eprintln!(
+            "{}: f {:.2e}, zeta {:.2e}",
+            p.value,
+            (m.freq_hz - e.freq_hz) / e.freq_hz,
+            m.damping_ratio - e.damping_ratio
+        );
+        assert!((m.freq_hz - e.freq_hz).abs() < 5e-3 * e.freq_hz);
+        assert!((m.damping_ratio - e.damping_ratio).abs() < 0.005);
+    }
+    let b = sw.boundary.clone().unwrap();
+    let lb = sw.linear_boundary.unwrap();
+    let want = 1.0 / 0.392;
+    eprintln!(
+        "boundary: time domain {} ({:.2e}), eigenvalues {lb} ({:.2e}) vs {want}",
+        b.value,
+        (b.value - want) / want,
+        (lb - want) / want
+    );
+    assert!((lb - want).abs() < 5e-3 * want);
+    assert!((b.value - want).abs() < 1e-2 * want);
+    // The frequency at the boundary.
+    let f = {
+        let s = scenario_with_scale(lb);
+        let sys = System::new(&s).unwrap();
+        linearize(&sys, 0.0)
+            .unwrap()
+            .least_damped()
+            .unwrap()
+            .freq_hz
+    };
+    eprintln!("linearized frequency at the boundary {f} Hz vs 3.34");
+    assert!((f - 3.34).abs() < 0.01 + 5e-3 * 3.34);
+}
+
+fn scenario_with_scale(v: f64) -> Scenario {
+    let path = scenario_path("f16_roll_loop_missiles_off.toml");
+    let (mut f, text): (ScenarioFile, String) = lockstep::scenario::load_toml(&path).unwrap();
+    apply(&mut f, "roll.params.set.lda_scale", v).unwrap();
+    Scenario::from_file(&path, text, f, ALL).unwrap()
 }
