@@ -358,3 +358,28 @@ fn scenario_with_scale(v: f64) -> Scenario {
     apply(&mut f, "roll.params.set.lda_scale", v).unwrap();
     Scenario::from_file(&path, text, f, ALL).unwrap()
 }
+
+#[test]
+fn assess_reads_a_recording_cut_short() {
+    // A run in progress (or killed) leaves an MCAP with no summary and a torn last
+    // chunk: the reader keeps what is complete and says so, and the modes of what is
+    // there are still the chain's (README tolerances, as above).
+    let s = Scenario::load(&scenario_path("oscillator.toml"), ALL).unwrap();
+    let out = scratch("osc_cut.mcap");
+    record_run(&s, &out);
+    let bytes = std::fs::read(&out).unwrap();
+    let cut = &bytes[..bytes.len() / 3];
+    let series = record::from_bytes(&out, cut).unwrap();
+    eprintln!("{} samples; {:?}", series.len(), series.truncated);
+    assert!(series.truncated.is_some());
+    assert!(series.len() > 200 && (series.len() as u64) <= s.last_step + 1);
+    let chans = series.select("/mass_a/state").unwrap();
+    let a = assess_series(&series, &chans, &AssessOptions::default()).unwrap();
+    let exact = oscillator_eigenvalues(&s);
+    let osc: Vec<_> = a.modes.iter().filter(|m| m.is_oscillatory()).collect();
+    assert_eq!(osc.len(), 2, "{}", a.table());
+    for (m, l) in osc.iter().zip(&exact) {
+        assert!((m.freq_hz - hz(*l)).abs() < 5e-3 * hz(*l));
+        assert!((m.damping_ratio - zeta(*l)).abs() < 0.002);
+    }
+}
