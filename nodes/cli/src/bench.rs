@@ -5,6 +5,11 @@
 //! ratio step time / round trip, whose ideal is the protocol's critical path (4 round
 //! trips per step for the oscillator). With `--pinned` everything also runs a second
 //! time on one core (`taskset -c 0`), as DESIGN.md asks.
+//!
+//! `asesim bench --f16` measures the F-16 instead (configs/scenarios/f16_level.toml:
+//! rigid body, aerodynamics, engine, controls): in-process at dt = 1/120 s and 1 ms
+//! (the trimmed 20 s flight repeated until `--min-wall-s` has passed), then distributed
+//! at the scenario's dt, all in one run (issue 3 item 8, BENCHMARKS.md "F-16").
 
 use anyhow::{anyhow, bail, Context, Result};
 use lockstep::scenario::{load_toml, ScenarioFile};
@@ -35,6 +40,13 @@ pub struct BenchArgs {
     /// Run the distributed case without the recorder (to see what recording costs).
     #[arg(long)]
     no_recorder: bool,
+    /// Benchmark the F-16 (configs/scenarios/f16_level.toml): in-process at dt = 1/120 s
+    /// and 1 ms, and distributed.
+    #[arg(long)]
+    f16: bool,
+    /// Wall time of each in-process F-16 measurement, s.
+    #[arg(long, default_value_t = 3.0)]
+    min_wall_s: f64,
     /// (internal) answer pings on this endpoint.
     #[arg(long, hide = true)]
     pong: Option<String>,
@@ -55,6 +67,12 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     println!("== asesim bench: {} ==", label);
     let dir = std::env::temp_dir().join(format!("asesim-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
+    if a.f16 {
+        let r = f16(a, &dir);
+        let _ = std::fs::remove_dir_all(&dir);
+        r?;
+        return pinned_rerun(a);
+    }
 
     // In-process.
     let (s, _t1) = with_steps(&a.scenario, a.steps_in_process, "inproc")?;
@@ -104,6 +122,11 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     }
     let _ = std::fs::remove_dir_all(&dir);
 
+    pinned_rerun(a)
+}
+
+/// With `--pinned`, everything once more on one core.
+fn pinned_rerun(a: &BenchArgs) -> Result<()> {
     if a.pinned && !a.pinned_child {
         let exe = std::env::current_exe()?;
         let st = Command::new("taskset")
@@ -114,6 +137,8 @@ pub fn run(a: &BenchArgs) -> Result<()> {
             .args(["--steps", &a.steps.to_string()])
             .args(["--steps-in-process", &a.steps_in_process.to_string()])
             .args(["--pings", &a.pings.to_string()])
+            .args(["--min-wall-s", &a.min_wall_s.to_string()])
+            .args(if a.f16 { &["--f16"][..] } else { &[][..] })
             .status()
             .context("cannot run taskset (package util-linux)")?;
         if !st.success() {
@@ -123,10 +148,81 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     Ok(())
 }
 
+const F16: &str = "configs/scenarios/f16_level.toml";
+
+/// The F-16 benchmark (see the module docs).
+fn f16(a: &BenchArgs, dir: &Path) -> Result<()> {
+    let scenario = Path::new(F16);
+    if !(a.min_wall_s.is_finite() && a.min_wall_s > 0.0) {
+        bail!("--min-wall-s must be > 0, got {}", a.min_wall_s);
+    }
+    for (label, dt) in [("1/120 s", 1.0f64 / 120.0), ("1 ms", 1e-3)] {
+        // The scenario's 20 s of trimmed flight at this step.
+        let steps = (20.0 / dt).round() as u64;
+        let (s, _t) = with_run(scenario, Some(dt), steps, "f16")?;
+        let (mut total, mut wall) = (0u64, Duration::ZERO);
+        while wall.as_secs_f64() < a.min_wall_s {
+            let mut ip = InProcess::new(&s)?;
+            let t = Instant::now();
+            ip.run(&mut NullSink)?;
+            wall += t.elapsed();
+            total += steps;
+        }
+        let sps = total as f64 / wall.as_secs_f64();
+        println!(
+            "F-16 in-process, dt = {label:<8} {:>10.0} steps/s  ({:.2} us/step, {total} steps, {:.0}x real time)",
+            sps,
+            1e6 / sps,
+            sps * dt
+        );
+    }
+    let rtt = round_trip(a.pings)?;
+    println!(
+        "zenoh round trip (2 processes, loopback tcp, 256 B): p50 {:.1} us  p90 {:.1} us",
+        rtt.0 * 1e6,
+        rtt.1 * 1e6
+    );
+    let (s, _t) = with_run(scenario, None, a.steps, "f16dist")?;
+    let summary = distributed(&s, dir, !a.no_recorder)?;
+    let step_s = summary.wall.as_secs_f64() / a.steps as f64;
+    println!(
+        "F-16 distributed, dt = {} s: {:>8.0} steps/s  ({:.1} us/step, {} steps, {} nodes, {} hops per stage, {})",
+        s.run().dt_s,
+        1.0 / step_s,
+        step_s * 1e6,
+        a.steps,
+        s.nodes.len(),
+        s.hops_per_stage,
+        if a.no_recorder { "no recorder" } else { "with the recorder" }
+    );
+    println!(
+        "step time / round trip: {:.2}  (the protocol's critical path is {} round trips per step)",
+        step_s / rtt.0,
+        2 * s.hops_per_stage
+    );
+    for n in &summary.nodes {
+        println!(
+            "  {:<12} computing {:>5.1}%  waiting {:>5.1}%",
+            n.name,
+            100.0 * n.compute.as_secs_f64() / summary.wall.as_secs_f64(),
+            100.0 * n.wait.as_secs_f64() / summary.wall.as_secs_f64()
+        );
+    }
+    Ok(())
+}
+
 /// A copy of the scenario with `steps` steps, written beside the original (so that
 /// its relative paths still resolve) as `.bench-<pid>-<tag>.toml`.
 fn with_steps(scenario: &Path, steps: u64, tag: &str) -> Result<(Scenario, Temp)> {
+    with_run(scenario, None, steps, tag)
+}
+
+/// [`with_steps`] with the step `dt_s` too (default: the scenario's).
+fn with_run(scenario: &Path, dt_s: Option<f64>, steps: u64, tag: &str) -> Result<(Scenario, Temp)> {
     let (mut f, _): (ScenarioFile, String) = load_toml(scenario)?;
+    if let Some(dt) = dt_s {
+        f.run.dt_s = dt;
+    }
     f.run.t_end_s = f.run.t0_s + steps as f64 * f.run.dt_s;
     f.run.name = format!("bench-{}-{tag}", std::process::id());
     let text = toml::to_string(&f).map_err(|e| anyhow!("cannot write the bench scenario: {e}"))?;

@@ -8,6 +8,7 @@ mod launch;
 mod linearize;
 mod router;
 mod sweep;
+mod trim;
 mod viz;
 
 use anyhow::{bail, Result};
@@ -22,6 +23,7 @@ Examples:
   asesim run configs/scenarios/oscillator.toml --realtime 1 --out recordings/osc.mcap
   asesim check configs/scenarios/*.toml                    # check scenarios without running
   asesim bench                                             # lockstep benchmark (BENCHMARKS.md)
+  asesim trim configs/trim/f16_level_150ms_3000m.toml      # steady flight of the F-16
   asesim info recordings/oscillator.mcap                   # channels, counts, times, scenario
   asesim export recordings/oscillator.mcap --csv /tmp/osc  # one CSV per channel
   asesim plot recordings/oscillator.mcap --channel /mass_a/state:position_m --out fig.png
@@ -74,6 +76,9 @@ enum Cmd {
     /// Benchmark the lockstep: steps per second in-process and distributed, the raw
     /// zenoh round trip, and their ratio.
     Bench(bench::BenchArgs),
+    /// Trim the nonlinear aircraft model (wings level, coordinated or skid turn,
+    /// pull-up) and print the state, the controls and the scenario parameters.
+    Trim(trim::TrimArgs),
     /// A zenoh router, for runs whose processes are zenoh clients (`--mode client
     /// --connect tcp/HOST:7447`): see docs/distributed.md.
     Router(router::RouterArgs),
@@ -159,6 +164,7 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Cmd::Bench(a) => bench::run(&a),
+        Cmd::Trim(a) => trim::run(&a),
         Cmd::Fcs(a) => fcs::run(&a),
         Cmd::Router(a) => router::run(&a),
         Cmd::Deploy(a) => deploy::run(&a),

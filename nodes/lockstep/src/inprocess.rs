@@ -109,18 +109,32 @@ impl InProcess {
 
     /// Runs until every participant has finished or has begun step `stop_step`.
     pub fn run_until(&mut self, stop_step: u64, sink: &mut dyn Sink) -> Result<(), InProcessError> {
-        for p in &mut self.parts {
-            p.grant(stop_step.saturating_sub(1));
-        }
+        let cap = stop_step.saturating_sub(1);
         loop {
+            // Each participant may run at most one step ahead of the slowest: a source
+            // with no inputs would otherwise compute the whole run at once and park it
+            // in its readers' early-input buffers. Results do not change (every
+            // evaluation is stamped); only the order messages reach the sink does.
+            let slowest = self
+                .parts
+                .iter()
+                .filter(|p| !p.is_finished())
+                .map(|p| p.position().0)
+                .min()
+                .unwrap_or(cap);
+            let grant = cap.min(slowest.saturating_add(1));
+            for p in &mut self.parts {
+                p.grant(grant);
+            }
             let mut moved = false;
             let mut all_done = true;
             for i in 0..self.parts.len() {
+                let before = self.parts[i].position();
                 let progress = self.parts[i].advance(&mut self.outbox)?;
                 if progress != Progress::Finished {
                     all_done = false;
                 }
-                if !self.outbox.is_empty() {
+                if !self.outbox.is_empty() || self.parts[i].position() != before {
                     moved = true;
                 }
                 for o in self.outbox.drain(..) {

@@ -77,6 +77,8 @@ pub struct Participant {
     stage1: Vec<Option<Payload>>,
     published: Vec<bool>,
     early: BTreeMap<(u64, u8), Vec<Option<Payload>>>,
+    /// Emptied input buffers (all `None`), reused for early inputs instead of allocating.
+    spare: Vec<Vec<Option<Payload>>>,
     granted: u64,
     finished: bool,
 }
@@ -146,6 +148,7 @@ impl Participant {
             z,
             k: [vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]],
             early: BTreeMap::new(),
+            spare: Vec::new(),
             granted: last_step,
             finished: false,
         };
@@ -231,7 +234,11 @@ impl Participant {
             &mut self.current[input]
         } else if stamp > now {
             let n = self.inputs.len();
-            &mut self.early.entry(stamp).or_insert_with(|| vec![None; n])[input]
+            let spare = &mut self.spare;
+            &mut self
+                .early
+                .entry(stamp)
+                .or_insert_with(|| spare.pop().unwrap_or_else(|| vec![None; n]))[input]
         } else {
             return Err(protocol(format!(
                 "input '{}' stamped step {step} stage {stage} arrived after that stage was done (now at step {} stage {})",
@@ -380,11 +387,15 @@ impl Participant {
                 self.xs.copy_from_slice(&self.x0);
             }
         }
-        let n = self.inputs.len();
-        self.current = self
-            .early
-            .remove(&(self.step, self.stage))
-            .unwrap_or_else(|| vec![None; n]);
+        // The next stage's inputs: those that came early, else none (buffers reused).
+        match self.early.remove(&(self.step, self.stage)) {
+            Some(v) => {
+                let mut old = std::mem::replace(&mut self.current, v);
+                old.iter_mut().for_each(|v| *v = None);
+                self.spare.push(old);
+            }
+            None => self.current.iter_mut().for_each(|v| *v = None),
+        }
         if self.stage == 1 {
             for v in self.stage1.iter_mut() {
                 *v = None;
