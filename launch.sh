@@ -3,7 +3,7 @@
 # recorder as separate processes over zenoh on loopback (or all in one process with
 # --in-process), and prints a summary.
 #
-#   ./launch.sh [SCENARIO.toml] [--out FILE.mcap] [--realtime X] [--in-process] [--run-id ID]
+#   ./launch.sh [SCENARIO.toml] [--out FILE.mcap] [--realtime X] [--in-process] [--run-id ID] [--foxglove]
 #
 # With no SCENARIO it runs the project's default scenario. Recordings go to
 # recordings/ unless --out says otherwise. Builds in release mode first if needed.
@@ -21,7 +21,7 @@ while [ $# -gt 0 ]; do
     --out|--realtime|--run-id|--out-dir|--hang-timeout-s)
       [ $# -ge 2 ] || { echo "launch.sh: $1 needs a value" >&2; exit 2; }
       args+=("$1" "$2"); shift 2 ;;
-    --in-process)
+    --in-process|--foxglove)
       args+=("$1"); shift ;;
     -*)
       echo "launch.sh: unknown option $1 (see --help)" >&2; exit 2 ;;

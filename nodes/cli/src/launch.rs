@@ -22,6 +22,8 @@ pub struct Launch {
     pub run_id: Option<String>,
     pub hang_timeout_s: f64,
     pub quiet: bool,
+    /// Write the Foxglove channels too.
+    pub foxglove: bool,
 }
 
 /// The result of a run.
@@ -116,6 +118,9 @@ pub fn distributed(l: &Launch) -> Result<Outcome> {
         common(&mut c);
         peer(&mut c);
         c.args(["--out", &l.out.display().to_string(), "--git-rev", &git]);
+        if l.foxglove {
+            c.arg("--foxglove");
+        }
         spawn("recorder".into(), c)?;
         for n in &s.nodes {
             let mut c = Command::new(bins.join(n.discipline.binary));
@@ -193,7 +198,8 @@ pub fn in_process(l: &Launch) -> Result<Outcome> {
         extra: Default::default(),
     };
     let t0 = Instant::now();
-    let mut rec = Recorder::create(&l.out, &s, &meta)?;
+    let fox = recorder::foxglove::FoxgloveOptions::default();
+    let mut rec = Recorder::create_with_foxglove(&l.out, &s, &meta, l.foxglove.then_some(&fox))?;
     let r = InProcess::new(&s).and_then(|mut ip| ip.run(&mut rec));
     let ending = match &r {
         Ok(()) => Ending::Complete,

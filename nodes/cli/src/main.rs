@@ -6,6 +6,7 @@ mod deploy;
 mod fcs;
 mod launch;
 mod linearize;
+mod modes;
 mod router;
 mod sweep;
 mod trim;
@@ -23,11 +24,15 @@ Examples:
   asesim run configs/scenarios/oscillator.toml --realtime 1 --out recordings/osc.mcap
   asesim check configs/scenarios/*.toml                    # check scenarios without running
   asesim bench                                             # lockstep benchmark (BENCHMARKS.md)
-  asesim trim configs/trim/f16_level_150ms_3000m.toml      # steady flight of the F-16
   asesim info recordings/oscillator.mcap                   # channels, counts, times, scenario
   asesim export recordings/oscillator.mcap --csv /tmp/osc  # one CSV per channel
   asesim plot recordings/oscillator.mcap --channel /mass_a/state:position_m --out fig.png
-  asesim compare a.mcap b.mcap --tol 1e-12                 # exits non-zero above the tolerance";
+  asesim compare a.mcap b.mcap --tol 1e-12                 # exits non-zero above the tolerance
+  asesim trim configs/trim/f16_level_150ms_3000m.toml      # steady flight of the F-16
+  asesim modes configs/beams/goland_wing.toml --out /tmp/goland_modes.toml
+  asesim assess recordings/oscillator.mcap --window 2..20   # frequency, damping of each mode
+  asesim linearize configs/scenarios/typical_section_flutter.toml
+  asesim sweep configs/scenarios/typical_section_flutter.toml --vary aero.params.speed_m_s=1.8..2.6:5";
 
 #[derive(Debug, Parser)]
 #[command(
@@ -66,6 +71,9 @@ enum Cmd {
         /// Seconds of heartbeat silence after which a node is taken as hung.
         #[arg(long, default_value_t = 1.5)]
         hang_timeout_s: f64,
+        /// Also record Foxglove channels (3D scene, transforms, log): see docs/foxglove.md.
+        #[arg(long)]
+        foxglove: bool,
     },
     /// Load and check scenario files (every module built, wiring and feedthrough
     /// graph checked) without running them.
@@ -76,15 +84,6 @@ enum Cmd {
     /// Benchmark the lockstep: steps per second in-process and distributed, the raw
     /// zenoh round trip, and their ratio.
     Bench(bench::BenchArgs),
-    /// Trim the nonlinear aircraft model (wings level, coordinated or skid turn,
-    /// pull-up) and print the state, the controls and the scenario parameters.
-    Trim(trim::TrimArgs),
-    /// A zenoh router, for runs whose processes are zenoh clients (`--mode client
-    /// --connect tcp/HOST:7447`): see docs/distributed.md.
-    Router(router::RouterArgs),
-    /// Run this host's share of a deployment (which process runs on which host, zenoh
-    /// mode and endpoints: separate from the scenario); see docs/distributed.md.
-    Deploy(deploy::DeployArgs),
     /// A recording's channels, message counts, time range, scenario and versions.
     Info(viz::InfoArgs),
     /// Export channels of a recording as CSV (one file per channel, units in the header).
@@ -96,6 +95,21 @@ enum Cmd {
     Plot(viz::PlotArgs),
     /// Add the Foxglove channels (3D scene, transforms, log) to a recording made without them.
     Foxglove(viz::FoxgloveArgs),
+    /// Trim the nonlinear aircraft model (wings level, coordinated or skid turn,
+    /// pull-up) and print the state, the controls and the scenario parameters.
+    Trim(trim::TrimArgs),
+    /// Normal modes of a beam (Euler-Bernoulli bending in two planes with St Venant
+    /// torsion, lumped stores), written as modal data for the elastic node.
+    Modes(modes::ModesArgs),
+    /// A zenoh router, for runs whose processes are zenoh clients (`--mode client
+    /// --connect tcp/HOST:7447`): see docs/distributed.md.
+    Router(router::RouterArgs),
+    /// Run this host's share of a deployment (which process runs on which host, zenoh
+    /// mode and endpoints: separate from the scenario); see docs/distributed.md.
+    Deploy(deploy::DeployArgs),
+    /// Flight-control laws: `asesim fcs bode` prints (and plots) the frequency
+    /// response of a path of a control law.
+    Fcs(fcs::FcsArgs),
     /// Modes of recorded channels: frequency, damping ratio, amplitude, the channels
     /// that carry each, stable or not, time to double or halve (matrix pencil / ERA).
     Assess(assess::AssessArgs),
@@ -105,9 +119,6 @@ enum Cmd {
     /// Sweep a parameter (in parallel, in-process): identified damping at each point,
     /// the stability boundary by bisection, CSV and a plot with the eigenvalues.
     Sweep(sweep::SweepArgs),
-    /// Flight-control laws: `asesim fcs bode` prints (and plots) the frequency
-    /// response of a path of a control law.
-    Fcs(fcs::FcsArgs),
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -120,6 +131,7 @@ fn run(cli: Cli) -> Result<()> {
             in_process,
             run_id,
             hang_timeout_s,
+            foxglove,
         } => {
             if let Some(x) = realtime {
                 if !(x.is_finite() && x > 0.0) {
@@ -140,6 +152,7 @@ fn run(cli: Cli) -> Result<()> {
                 run_id,
                 hang_timeout_s,
                 quiet: false,
+                foxglove,
             };
             let o = if in_process {
                 launch::in_process(&l)?
@@ -164,15 +177,16 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Cmd::Bench(a) => bench::run(&a),
-        Cmd::Trim(a) => trim::run(&a),
-        Cmd::Fcs(a) => fcs::run(&a),
-        Cmd::Router(a) => router::run(&a),
-        Cmd::Deploy(a) => deploy::run(&a),
         Cmd::Info(a) => viz::info(&a),
         Cmd::Export(a) => viz::export(&a),
         Cmd::Compare(a) => viz::compare(&a),
         Cmd::Plot(a) => viz::plot(&a),
         Cmd::Foxglove(a) => viz::foxglove(&a),
+        Cmd::Trim(a) => trim::run(&a),
+        Cmd::Modes(a) => modes::run(&a),
+        Cmd::Router(a) => router::run(&a),
+        Cmd::Deploy(a) => deploy::run(&a),
+        Cmd::Fcs(a) => fcs::run(&a),
         Cmd::Assess(a) => assess::run(&a),
         Cmd::Linearize(a) => linearize::run(&a),
         Cmd::Sweep(a) => sweep::run(&a),

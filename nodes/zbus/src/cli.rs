@@ -78,6 +78,9 @@ struct RecorderCli {
     /// The MCAP file to write.
     #[arg(long, value_name = "FILE.mcap")]
     out: PathBuf,
+    /// Also write Foxglove channels (3D scene, transforms, log) beside the raw ones.
+    #[arg(long)]
+    foxglove: bool,
     /// The git revision to store in the metadata (default: that of the scenario's folder).
     #[arg(long)]
     git_rev: Option<String>,
@@ -101,7 +104,7 @@ pub fn recorder_main(disciplines: &[Discipline]) -> u8 {
                     .unwrap_or_else(|| recorder::git_revision(&dir)),
                 extra: Default::default(),
             };
-            run_recorder(&s, &id, &cli.out, &meta, &cli.run.zenoh)
+            run_recorder(&s, &id, &cli.out, &meta, cli.foxglove, &cli.run.zenoh)
                 .with_context(|| format!("recording {}", cli.out.display()))
         })(),
     )

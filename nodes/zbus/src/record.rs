@@ -22,9 +22,11 @@ pub fn run_recorder(
     run_id: &str,
     out: &Path,
     meta: &RunMeta,
+    foxglove: bool,
     z: &ZenohArgs,
 ) -> Result<()> {
-    let mut rec = Recorder::create(out, scenario, meta)?;
+    let fox = recorder::foxglove::FoxgloveOptions::default();
+    let mut rec = Recorder::create_with_foxglove(out, scenario, meta, foxglove.then_some(&fox))?;
     let mut ep = Endpoint::open(z, run_id, RECORDER)?;
     ep.subscribe_all_data()?;
     ep.subscribe_control()?;
