@@ -21,6 +21,23 @@
 //! set = { kp_low = 0.2, kp_high = 0.1 }          # overrides of the diagram's [params]
 //! ```
 //!
+//! Closed around the rigid aircraft (configs/scenarios/f16_closed_loop_*.toml), the
+//! diagram's input ports read the rigid-body and aero messages directly (any message
+//! kind, field by field; see `configs/aircraft/f16/fcs/f16_fcs_closed_loop.toml`):
+//!
+//! ```toml
+//! inputs = { pilot = "pilot/commands", state = "rigid/state", accel = "rigid/accel", air = "aero/loads" }
+//! ```
+//!
+//! Each output port feeds through only the input ports its signals reach without a
+//! state in between, so a law whose surfaces are actuator positions closes the loop
+//! through the rigid body's load factors (which feed through from the loads) without
+//! an algebraic loop across the nodes.
+//!
+//! From the command line, `asesim fcs bode DIAGRAM --from SIGNAL --to SIGNAL [--f0 HZ
+//! --f1 HZ --n N] [--at qbar=38440] [--plot out.png]` prints (and plots) the Bode table
+//! of a path.
+//!
 //! In code (a unit test, a tool): [`FcsModule::load`], then run it with
 //! `lockstep::Participant` / `lockstep::InProcess`, or ask it for the frequency
 //! response of a path ([`FcsModule::frequency_response`], [`FcsModule::bode`],
