@@ -64,7 +64,7 @@ pub struct CompareArgs {
 }
 
 pub fn compare(a: &CompareArgs) -> Result<()> {
-    if !(a.tol >= 0.0) {
+    if a.tol.is_nan() || a.tol < 0.0 {
         bail!("--tol must be a non-negative number, got {}", a.tol);
     }
     let (ra, rb) = (open(&a.a)?, open(&a.b)?);
