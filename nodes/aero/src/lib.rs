@@ -282,6 +282,13 @@ impl TrimControls {
         {
             return Err(ModuleError::new("params: every control must be finite"));
         }
+        // ControlInputs.throttle is a position from idle (0) to full afterburner (1).
+        if !(0.0..=1.0).contains(&c.throttle) {
+            return Err(ModuleError::new(format!(
+                "params.throttle must be in 0..1 (idle to full afterburner), got {}",
+                c.throttle
+            )));
+        }
         Ok(Self { c })
     }
 }

@@ -86,10 +86,21 @@ pub fn parse_toml<T: serde::de::DeserializeOwned>(
 }
 
 /// Deserializes a module's `[node.params]` table, naming the node on error.
+///
+/// The error names the nested field, e.g. `params.locations[0].position_m: invalid
+/// length 2, expected an array of length 3`.
 pub fn params<T: serde::de::DeserializeOwned>(node: &NodeConfig) -> Result<T, ModuleError> {
-    toml::Value::Table(node.params.clone())
-        .try_into()
-        .map_err(|e: toml::de::Error| ModuleError::new(format!("params: {}", e.message())))
+    serde_path_to_error::deserialize(toml::Value::Table(node.params.clone())).map_err(
+        |e: serde_path_to_error::Error<toml::de::Error>| {
+            let path = e.path().to_string();
+            let msg = e.into_inner().message().to_owned();
+            if path == "." || path.is_empty() {
+                ModuleError::new(format!("params: {msg}"))
+            } else {
+                ModuleError::new(format!("params.{path}: {msg}"))
+            }
+        },
+    )
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
