@@ -200,7 +200,19 @@ pub fn in_process(l: &Launch) -> Result<Outcome> {
     let t0 = Instant::now();
     let fox = recorder::foxglove::FoxgloveOptions::default();
     let mut rec = Recorder::create_with_foxglove(&l.out, &s, &meta, l.foxglove.then_some(&fox))?;
-    let r = InProcess::new(&s).and_then(|mut ip| ip.run(&mut rec));
+    let progress = zbus::progress::RunProgress::new(s.last_step, s.run().dt_s);
+    // Run in chunks so the bar moves; the result is the same as one call.
+    let chunk = (s.last_step / 200).max(1);
+    let r = InProcess::new(&s).and_then(|mut ip| {
+        let mut k = 0;
+        while k <= s.last_step {
+            k = k.saturating_add(chunk);
+            ip.run_until(k, &mut rec)?;
+            progress.set(k.min(s.last_step));
+        }
+        ip.run(&mut rec)
+    });
+    progress.finish();
     let ending = match &r {
         Ok(()) => Ending::Complete,
         Err(e) => Ending::Aborted(e.to_string()),

@@ -276,7 +276,15 @@ fn coordinate(
     })?;
     let mut last_start = Instant::now();
     let mut all_running = false;
+    let progress = crate::progress::RunProgress::new(last_step, dt);
     loop {
+        let slowest = seen
+            .iter()
+            .filter(|(n, _)| !n.starts_with('_'))
+            .map(|(_, s)| s.status.as_ref().map_or(0, |st| st.step))
+            .min()
+            .unwrap_or(0);
+        progress.set(slowest);
         pump(
             ep,
             seen,
@@ -331,6 +339,7 @@ fn coordinate(
             }
         }
         if seen.values().all(|s| phase(s) == Some(NodePhase::Done)) {
+            progress.finish();
             let wall = t0.elapsed();
             let nodes = seen
                 .iter()

@@ -62,6 +62,7 @@
 pub mod cli;
 mod coordinator;
 mod node;
+pub mod progress;
 mod record;
 mod session;
 
