@@ -39,4 +39,5 @@ esac
 # cargo decides whether anything needs rebuilding; quiet when nothing does.
 (cd "$root" && cargo build --release --workspace --bins --quiet)
 
-exec "$root/target/release/asesim" run "$scenario" "${args[@]}"
+target="${CARGO_TARGET_DIR:-$root/target}"
+exec "$target/release/asesim" run "$scenario" "${args[@]}"
