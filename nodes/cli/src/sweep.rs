@@ -48,7 +48,31 @@ pub fn run(a: &SweepArgs) -> Result<()> {
         opts.threads = t.max(1);
     }
     let t = std::time::Instant::now();
-    let sw = stability::sweep::sweep(&a.scenario, &vary, asesim_nodes::DISCIPLINES, &opts)?;
+    // A progress display (hidden when stderr is not a terminal): points run so far,
+    // the grid's and then the bisection's.
+    let done = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    opts.done = Some(done.clone());
+    let bar = indicatif::ProgressBar::new_spinner();
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let ticker = {
+        let (bar, done, stop) = (bar.clone(), done.clone(), stop.clone());
+        std::thread::spawn(move || {
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                let n = done.load(std::sync::atomic::Ordering::Relaxed);
+                bar.set_message(format!(
+                    "{n} points run, {:.1} s",
+                    t.elapsed().as_secs_f64()
+                ));
+                bar.tick();
+                std::thread::sleep(std::time::Duration::from_millis(100));
+            }
+        })
+    };
+    let sw = stability::sweep::sweep(&a.scenario, &vary, asesim_nodes::DISCIPLINES, &opts);
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let _ = ticker.join();
+    bar.finish_and_clear();
+    let sw = sw?;
     print!("{}", sw.summary());
     if let Some(dir) = a.out.parent() {
         if !dir.as_os_str().is_empty() {

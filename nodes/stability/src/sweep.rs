@@ -174,6 +174,8 @@ pub struct SweepOptions {
     pub threads: usize,
     /// Linearize every point too.
     pub linearize: bool,
+    /// Counts the points run so far (for a progress display), if given.
+    pub done: Option<std::sync::Arc<AtomicUsize>>,
 }
 
 impl Default for SweepOptions {
@@ -184,6 +186,7 @@ impl Default for SweepOptions {
             tol_rel: 1e-3,
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
             linearize: true,
+            done: None,
         }
     }
 }
@@ -345,6 +348,14 @@ fn capture_for(s: &Scenario, channels: &[String]) -> Result<Capture, StabilityEr
 
 /// Runs one point: the identified least damped mode and the linearized eigenvalues.
 pub fn run_point(s: &Scenario, value: f64, opts: &SweepOptions) -> Result<Point, StabilityError> {
+    let r = run_point_inner(s, value, opts);
+    if let Some(d) = &opts.done {
+        d.fetch_add(1, Ordering::Relaxed);
+    }
+    r
+}
+
+fn run_point_inner(s: &Scenario, value: f64, opts: &SweepOptions) -> Result<Point, StabilityError> {
     let mut cap = capture_for(s, &opts.channels)?;
     InProcess::new(s)?.run(&mut cap)?;
     // Channels that do not vary carry no mode (and only slow the fit).
