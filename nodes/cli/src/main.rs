@@ -8,6 +8,7 @@ mod launch;
 mod linearize;
 mod modes;
 mod router;
+mod spinner;
 mod sweep;
 mod trim;
 mod viz;

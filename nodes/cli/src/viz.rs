@@ -44,8 +44,14 @@ pub struct ExportArgs {
 }
 
 pub fn export(a: &ExportArgs) -> Result<()> {
-    let rec = open(&a.mcap)?;
-    for f in mcaptools::export::export_csv(&rec, &a.csv, &a.channel)? {
+    let files = crate::spinner::with_spinner(
+        &format!("exporting {}", a.mcap.display()),
+        || -> Result<_> {
+            let rec = open(&a.mcap)?;
+            Ok(mcaptools::export::export_csv(&rec, &a.csv, &a.channel)?)
+        },
+    )?;
+    for f in files {
         println!("{}", f.display());
     }
     Ok(())
