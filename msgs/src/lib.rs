@@ -189,7 +189,10 @@ payloads! {
     ElasticAcceleration,
 }
 
-fn flatten_numbers(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, f64)>) {
+/// Appends every number in the JSON form of a payload to `out`, named by its path
+/// (`force_body_n[1]`, `a.b`), with a JSON `null` (how serde_json writes a non-finite
+/// f64) as NaN. `prefix` is the path of `v` itself ("" at the top).
+pub fn flatten_numbers(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, f64)>) {
     match v {
         serde_json::Value::Number(n) => {
             if let Some(x) = n.as_f64() {

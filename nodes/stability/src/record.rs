@@ -154,7 +154,7 @@ pub fn from_bytes(path: &Path, bytes: &[u8]) -> Result<Series, StabilityError> {
             let v: serde_json::Value = serde_json::from_slice(bytes)
                 .map_err(|e| bad(format!("{topic} at t = {t_s} s: bad JSON: {e}")))?;
             let mut flat = Vec::new();
-            flatten("", &v, &mut flat);
+            msgs::flatten_numbers("", &v, &mut flat);
             for (f, x) in flat {
                 let col = fields.entry(f).or_default();
                 if col.len() == k_expected {
@@ -186,32 +186,4 @@ pub fn from_bytes(path: &Path, bytes: &[u8]) -> Result<Series, StabilityError> {
         data,
         truncated,
     })
-}
-
-fn flatten(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, f64)>) {
-    match v {
-        serde_json::Value::Number(n) => {
-            if let Some(x) = n.as_f64() {
-                out.push((prefix.to_owned(), x));
-            }
-        }
-        // serde_json writes a non-finite f64 as null.
-        serde_json::Value::Null => out.push((prefix.to_owned(), f64::NAN)),
-        serde_json::Value::Object(m) => {
-            for (k, x) in m {
-                let name = if prefix.is_empty() {
-                    k.clone()
-                } else {
-                    format!("{prefix}.{k}")
-                };
-                flatten(&name, x, out);
-            }
-        }
-        serde_json::Value::Array(a) => {
-            for (i, x) in a.iter().enumerate() {
-                flatten(&format!("{prefix}[{i}]"), x, out);
-            }
-        }
-        _ => {}
-    }
 }
