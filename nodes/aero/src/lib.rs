@@ -101,6 +101,15 @@ pub struct AeroParams {
     /// Take a `gust` input (Gust).
     #[serde(default)]
     pub gust: bool,
+    /// Multiplies the flaperons' rolling-moment effectiveness (the aileron terms of C_l
+    /// only; [`AeroModel::set_roll_control_scale`]); > 0, default 1. The missiles-off
+    /// check case raises it until the roll loop goes unstable.
+    #[serde(default = "unit_scale")]
+    pub roll_control_scale: f64,
+}
+
+fn unit_scale() -> f64 {
+    1.0
 }
 
 /// The aerodynamics module.
@@ -115,7 +124,14 @@ impl AeroModule {
     pub fn from_params(p: AeroParams, dir: &Path) -> Result<Self, ModuleError> {
         let mp = MassProperties::load(&dir.join(&p.mass_file)).map_err(cfg)?;
         let cg = p.cg_m.unwrap_or(mp.cg_m);
-        let model = AeroModel::load(&dir.join(&p.aero_file), cg).map_err(cfg)?;
+        let mut model = AeroModel::load(&dir.join(&p.aero_file), cg).map_err(cfg)?;
+        if !(p.roll_control_scale.is_finite() && p.roll_control_scale > 0.0) {
+            return Err(ModuleError::new(format!(
+                "params.roll_control_scale must be a finite number > 0, got {}",
+                p.roll_control_scale
+            )));
+        }
+        model.set_roll_control_scale(p.roll_control_scale);
         Ok(Self {
             model,
             atmosphere: p.atmosphere,

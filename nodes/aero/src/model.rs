@@ -77,6 +77,9 @@ struct Term {
     gain: f64,
     vars: Vec<Var>,
     alpha_dot: bool,
+    /// A rolling-moment term of the aileron (Cl with an aileron variable): scaled by
+    /// the model's `roll_control_scale`.
+    aileron_roll: bool,
 }
 
 /// The most tables an aero file may hold (their values at one point live on the stack).
@@ -96,6 +99,7 @@ pub struct AeroModel {
     ref_m: [f64; 3],
     cg_m: [f64; 3],
     deg_per_rad: f64,
+    roll_control_scale: f64,
 }
 
 impl AeroModel {
@@ -208,11 +212,16 @@ impl AeroModel {
                 if !t.gain.is_finite() {
                     return Err(err(format!("{field}.gain"), "must be finite".into()));
                 }
+                let aileron_roll = slot == 3
+                    && vars
+                        .iter()
+                        .any(|v| matches!(v, Var::AileronDeg | Var::AileronRad));
                 coeffs[slot].push(Term {
                     table,
                     gain: sign * t.gain,
                     vars,
                     alpha_dot,
+                    aileron_roll,
                 });
             }
         }
@@ -225,7 +234,19 @@ impl AeroModel {
             ref_m: r.moment_reference.map(|v| v * len),
             cg_m,
             deg_per_rad,
+            roll_control_scale: 1.0,
         })
+    }
+
+    /// Multiplies the aileron's rolling moment (every `Cl` term with an aileron
+    /// variable; `CY` and `Cn` of the aileron unchanged) by `scale`: the paper's
+    /// artificial increase of C_l_delta in the missiles-off check case. Default 1.
+    /// The caller checks that it is positive and finite (the `aero` module does).
+    pub fn set_roll_control_scale(&mut self, scale: f64) {
+        self.roll_control_scale = scale;
+    }
+    pub fn roll_control_scale(&self) -> f64 {
+        self.roll_control_scale
     }
 
     pub fn set_cg(&mut self, cg_m: [f64; 3]) {
@@ -266,6 +287,9 @@ impl AeroModel {
                 }
                 for &x in &t.vars {
                     v *= vals[x as usize];
+                }
+                if t.aileron_roll {
+                    v *= self.roll_control_scale;
                 }
                 if t.alpha_dot {
                     c1[k] += v * ad_scale;
