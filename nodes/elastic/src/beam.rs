@@ -473,8 +473,10 @@ impl BeamModel {
         let mf = DMatrix::from_fn(nf, nf, |i, j| asm.m[(free[i], free[j])]);
         let (lam, vecs) = generalized_eigen(&kf, &mf)?;
         if rigid > 0 {
-            // Rigid modes are zero up to round-off: far below the first elastic one.
-            if !(lam[rigid] > 0.0 && lam[rigid - 1].abs() < 1e-6 * lam[rigid]) {
+            // Rigid modes are zero up to round-off, which grows with the stiffness contrast
+            // (a stiff carry-through): below 1e-3 of the first elastic eigenvalue, i.e. a
+            // frequency under 3 % of it.
+            if !(lam[rigid] > 0.0 && lam[rigid - 1].abs() < 1e-3 * lam[rigid]) {
                 return Err(format!(
                     "expected {rigid} rigid-body modes of the {set:?} set, found eigenvalues {:?}",
                     &lam[..=rigid]
