@@ -58,6 +58,25 @@ pub enum SystemError {
     StateLength { got: usize, want: usize },
     #[error("the outputs of nodes {0} cannot be ordered by feedthrough (an algebraic loop)")]
     Order(String),
+    #[error("--break {signal}: {message}")]
+    Cut { signal: String, message: String },
+}
+
+/// A loop broken at one numeric field of one node's input (a wire): evaluations given
+/// the cut replace that field of the payload the input receives by an injected value
+/// `u` and report the same field of the upstream output, `y`. Every other field and
+/// every other wire stays connected (the other loops stay closed).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Cut {
+    /// The signal as given, `node.input:field`.
+    pub signal: String,
+    /// The node whose input is cut, and the input port.
+    pub node: usize,
+    pub input: usize,
+    /// The upstream (node, output port) that feeds the cut input.
+    pub source: (usize, usize),
+    /// The field's path in the payload's JSON form (`aileron_rad`, `values[0]`, `a.b`).
+    pub field: String,
 }
 
 /// Every module of a scenario, wired, evaluated as one right-hand side.
@@ -273,6 +292,15 @@ impl System {
         t_s: f64,
         x: &[f64],
     ) -> Result<Vec<Vec<Option<Payload>>>, SystemError> {
+        self.evaluate(t_s, x, None)
+    }
+
+    fn evaluate(
+        &self,
+        t_s: f64,
+        x: &[f64],
+        inj: Option<(&Cut, f64)>,
+    ) -> Result<Vec<Vec<Option<Payload>>>, SystemError> {
         self.check_len(x)?;
         let ctx = self.ctx(t_s);
         let mut vals: Vec<Vec<Option<Payload>>> = self
@@ -281,7 +309,7 @@ impl System {
             .map(|m| vec![None; m.outputs().len()])
             .collect();
         for &(ni, oi) in &self.order {
-            let u = self.node_inputs(ni, &vals);
+            let u = self.node_inputs_cut(ni, &vals, inj)?;
             let xi = &x[self.offsets[ni]..self.offsets[ni + 1]];
             let p = self.modules[ni]
                 .output(
@@ -304,6 +332,27 @@ impl System {
             .collect()
     }
 
+    /// The inputs of node `ni`, the cut field replaced by the injected value.
+    fn node_inputs_cut(
+        &self,
+        ni: usize,
+        vals: &[Vec<Option<Payload>>],
+        inj: Option<(&Cut, f64)>,
+    ) -> Result<Vec<Option<Payload>>, SystemError> {
+        let mut u = self.node_inputs(ni, vals);
+        if let Some((cut, v)) = inj {
+            if cut.node == ni {
+                if let Some(p) = u.get_mut(cut.input).and_then(Option::as_mut) {
+                    *p = with_field(p, &cut.field, v).map_err(|message| SystemError::Cut {
+                        signal: cut.signal.clone(),
+                        message,
+                    })?;
+                }
+            }
+        }
+        Ok(u)
+    }
+
     fn module_err(&self, ni: usize, e: ModuleError) -> SystemError {
         SystemError::Module {
             node: self.names[ni].clone(),
@@ -314,11 +363,134 @@ impl System {
     /// The stacked derivatives `F(t_s, x)`.
     pub fn derivatives(&self, t_s: f64, x: &[f64]) -> Result<Vec<f64>, SystemError> {
         let vals = self.evaluate_outputs(t_s, x)?;
+        self.derivatives_from(t_s, x, &vals, None)
+    }
+
+    /// Every input of every node as `node.input`, with the output that feeds it
+    /// (`node/port`) and its payload kind: the signals a loop can be broken at.
+    pub fn wires(&self) -> Vec<(String, String, msgs::PayloadKind)> {
+        let mut w = Vec::new();
+        for (ni, specs) in self.inputs.iter().enumerate() {
+            for (ii, spec) in specs.iter().enumerate() {
+                let (sn, so) = self.sources[ni][ii];
+                let port = self.modules[sn]
+                    .outputs()
+                    .get(so)
+                    .map(|o| o.name.clone())
+                    .unwrap_or_default();
+                w.push((
+                    format!("{}.{}", self.names[ni], spec.name),
+                    format!("{}/{}", self.names[sn], port),
+                    spec.kind,
+                ));
+            }
+        }
+        w
+    }
+
+    /// The cut named by `signal`: `NODE.INPUT:FIELD`, or `NODE.INPUT` when the payload
+    /// has one numeric field. The fields are those of the payload at the initial state.
+    /// An unknown input or field is an error that lists those there are.
+    pub fn cut(&self, signal: &str) -> Result<Cut, SystemError> {
+        let bad = |message: String| SystemError::Cut {
+            signal: signal.to_owned(),
+            message,
+        };
+        let (wire, field) = match signal.split_once(':') {
+            Some((w, f)) => (w.trim(), Some(f.trim())),
+            None => (signal.trim(), None),
+        };
+        let found = self.inputs.iter().enumerate().find_map(|(ni, specs)| {
+            specs.iter().enumerate().find_map(|(ii, spec)| {
+                (format!("{}.{}", self.names[ni], spec.name) == wire).then_some((ni, ii))
+            })
+        });
+        let Some((node, input)) = found else {
+            let known: Vec<String> = self
+                .wires()
+                .into_iter()
+                .map(|(w, from, _)| format!("{w} (from {from})"))
+                .collect();
+            return Err(bad(format!(
+                "'{wire}' is not an input of any node; the inputs are: {}",
+                if known.is_empty() {
+                    "none (no node has an input)".to_owned()
+                } else {
+                    known.join(", ")
+                }
+            )));
+        };
+        let source = self.sources[node][input];
+        let vals = self.evaluate_outputs(0.0, &self.x0)?;
+        let fields: Vec<String> = vals[source.0][source.1]
+            .as_ref()
+            .map(|p| p.numeric_fields().into_iter().map(|(f, _)| f).collect())
+            .unwrap_or_default();
+        let field = match field {
+            Some(f) if fields.iter().any(|g| g == f) => f.to_owned(),
+            None if fields.len() == 1 => fields[0].clone(),
+            Some(f) => {
+                return Err(bad(format!(
+                    "the payload on {wire} has no numeric field '{f}'; it has: {}",
+                    fields.join(", ")
+                )))
+            }
+            None => {
+                return Err(bad(format!(
+                    "name one field of the payload on {wire} (as {wire}:FIELD); it has: {}",
+                    fields.join(", ")
+                )))
+            }
+        };
+        Ok(Cut {
+            signal: format!("{wire}:{field}"),
+            node,
+            input,
+            source,
+            field,
+        })
+    }
+
+    /// With the loop broken at `cut` and the value `u` injected there: the stacked
+    /// derivatives and `y`, the cut field of the upstream output. `u = None` injects
+    /// nothing (the loop closed): then `y` is the operating value of the wire.
+    pub fn derivatives_cut(
+        &self,
+        t_s: f64,
+        x: &[f64],
+        cut: &Cut,
+        u: Option<f64>,
+    ) -> Result<(Vec<f64>, f64), SystemError> {
+        let inj = u.map(|v| (cut, v));
+        let vals = self.evaluate(t_s, x, inj)?;
+        let y = vals[cut.source.0][cut.source.1]
+            .as_ref()
+            .and_then(|p| {
+                p.numeric_fields()
+                    .into_iter()
+                    .find(|(f, _)| *f == cut.field)
+                    .map(|(_, v)| v)
+            })
+            .ok_or_else(|| SystemError::Cut {
+                signal: cut.signal.clone(),
+                message: "the upstream output has no such field at this state".into(),
+            })?;
+        let dx = self.derivatives_from(t_s, x, &vals, inj)?;
+        Ok((dx, y))
+    }
+
+    fn derivatives_from(
+        &self,
+        t_s: f64,
+        x: &[f64],
+        vals: &[Vec<Option<Payload>>],
+        inj: Option<(&Cut, f64)>,
+    ) -> Result<Vec<f64>, SystemError> {
         let ctx = self.ctx(t_s);
         let mut dx = vec![0.0; x.len()];
         for ni in 0..self.modules.len() {
             let (a, b) = (self.offsets[ni], self.offsets[ni + 1]);
-            let u = self.node_inputs(ni, &vals);
+            let u = self.node_inputs_cut(ni, vals, inj)?;
             self.modules[ni]
                 .derivatives(
                     &ctx,
@@ -330,5 +502,45 @@ impl System {
                 .map_err(|e| self.module_err(ni, e))?;
         }
         Ok(dx)
+    }
+}
+
+/// `p` with the numeric field at `path` (as [`msgs::flatten_numbers`] names it) set to
+/// `v`, through the payload's JSON form: any message kind, no per-type code.
+fn with_field(p: &Payload, path: &str, v: f64) -> Result<Payload, String> {
+    let bytes = p.to_json().map_err(|e| e.to_string())?;
+    let mut json: serde_json::Value = serde_json::from_slice(&bytes).map_err(|e| e.to_string())?;
+    if !set_number("", &mut json, path, v) {
+        return Err(format!("the payload has no numeric field '{path}'"));
+    }
+    let bytes = serde_json::to_vec(&json).map_err(|e| e.to_string())?;
+    Payload::from_json(p.kind(), &bytes).map_err(|e| e.to_string())
+}
+
+/// Sets the number named `path` (the naming of [`msgs::flatten_numbers`]) in `json`.
+fn set_number(prefix: &str, json: &mut serde_json::Value, path: &str, v: f64) -> bool {
+    match json {
+        serde_json::Value::Number(_) | serde_json::Value::Null if prefix == path => {
+            match serde_json::Number::from_f64(v) {
+                Some(n) => {
+                    *json = serde_json::Value::Number(n);
+                    true
+                }
+                None => false,
+            }
+        }
+        serde_json::Value::Object(m) => m.iter_mut().any(|(k, x)| {
+            let name = if prefix.is_empty() {
+                k.clone()
+            } else {
+                format!("{prefix}.{k}")
+            };
+            path.starts_with(name.as_str()) && set_number(&name, x, path, v)
+        }),
+        serde_json::Value::Array(a) => a
+            .iter_mut()
+            .enumerate()
+            .any(|(i, x)| set_number(&format!("{prefix}[{i}]"), x, path, v)),
+        _ => false,
     }
 }

@@ -8,6 +8,9 @@
 //! - [`linearize`] linearizes the whole coupled scenario (every module, through
 //!   [`lockstep::linear::System`]) by numerical Jacobian and gives its eigenvalues with
 //!   the states that participate most;
+//! - [`openloop`] breaks a loop at a named signal (`node.input:field`) and gives the
+//!   open-loop frequency response there: crossovers, gain and phase margins, and the
+//!   closed-loop poles beside them;
 //! - [`sweep`] runs a scenario over a range of one parameter in parallel, identifies
 //!   the damping at each point, finds the boundary by bisection and puts the linearized
 //!   eigenvalues beside it; [`plot`] draws it.
@@ -28,6 +31,7 @@
 
 pub mod assess;
 pub mod linearize;
+pub mod openloop;
 pub mod plot;
 pub mod record;
 pub mod sweep;

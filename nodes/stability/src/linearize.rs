@@ -147,8 +147,18 @@ pub type Jacobian = (DMatrix<f64>, Vec<f64>, Vec<f64>);
 
 /// The Jacobian dF/dx at (t_s, x0), the step per state and each column's error estimate.
 pub fn jacobian(sys: &System, t_s: f64, x0: &[f64]) -> Result<Jacobian, StabilityError> {
+    jacobian_of(x0, x0.len(), &|x| Ok(sys.derivatives(t_s, x)?))
+}
+
+/// The Jacobian of any `f: R^n -> R^m` at `x0` (`m` outputs), with the step choice and
+/// error estimate of [`jacobian`].
+pub fn jacobian_of(
+    x0: &[f64],
+    m: usize,
+    f: &dyn Fn(&[f64]) -> Result<Vec<f64>, StabilityError>,
+) -> Result<Jacobian, StabilityError> {
     let n = x0.len();
-    let mut a = DMatrix::zeros(n, n);
+    let mut a = DMatrix::zeros(m, n);
     let mut steps = vec![0.0; n];
     let mut errs = vec![0.0; n];
     let mut x = x0.to_vec();
@@ -161,9 +171,15 @@ pub fn jacobian(sys: &System, t_s: f64, x0: &[f64]) -> Result<Jacobian, Stabilit
             let xp = x0[j] + h;
             let hp = xp - x0[j];
             x[j] = x0[j] + hp;
-            let fp = sys.derivatives(t_s, &x)?;
+            let fp = f(&x)?;
             x[j] = x0[j] - hp;
-            let fm = sys.derivatives(t_s, &x)?;
+            let fm = f(&x)?;
+            if fp.len() != m || fm.len() != m {
+                return Err(StabilityError::Linear(format!(
+                    "the function gave {} values, expected {m}",
+                    fp.len()
+                )));
+            }
             x[j] = x0[j];
             let c: Vec<f64> = fp
                 .iter()
@@ -190,13 +206,13 @@ pub fn jacobian(sys: &System, t_s: f64, x0: &[f64]) -> Result<Jacobian, Stabilit
         let cn = norm(c);
         errs[j] = if cn > 0.0 { best.0 / cn } else { 0.0 };
         steps[j] = *h;
-        for i in 0..n {
+        for i in 0..m {
             // Exact zeros stay zero: round-off of a state's own update must not couple
             // it to one it does not depend on.
             a[(i, j)] = if c[i].abs() <= 1e-13 * cn { 0.0 } else { c[i] };
         }
         if cn == 0.0 {
-            for i in 0..n {
+            for i in 0..m {
                 a[(i, j)] = 0.0;
             }
         }

@@ -184,3 +184,136 @@ fn draw<DB: DrawingBackend>(
     root.present().map_err(e)?;
     Ok(())
 }
+
+/// Draws the Bode plot of a broken loop (`|L|` in dB and phase in deg against frequency,
+/// log axis) to `out` (`.png` or `.svg`), the crossovers and margins marked.
+pub fn bode(ol: &crate::openloop::OpenLoop, title: &str, out: &Path) -> Result<(), StabilityError> {
+    let err = |message: String| StabilityError::Plot {
+        path: out.to_owned(),
+        message,
+    };
+    font().map_err(err)?;
+    if let Some(dir) = out.parent() {
+        if !dir.as_os_str().is_empty() {
+            std::fs::create_dir_all(dir).map_err(|e| err(e.to_string()))?;
+        }
+    }
+    let size = (1000, 800);
+    match out
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+        .as_deref()
+    {
+        Some("png") => draw_bode(ol, title, BitMapBackend::new(out, size).into_drawing_area()),
+        Some("svg") => draw_bode(ol, title, SVGBackend::new(out, size).into_drawing_area()),
+        _ => Err("the figure must be a .png or .svg file".to_owned()),
+    }
+    .map_err(err)
+}
+
+fn draw_bode<DB: DrawingBackend>(
+    ol: &crate::openloop::OpenLoop,
+    title: &str,
+    root: DrawingArea<DB, Shift>,
+) -> Result<(), String> {
+    let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
+    root.fill(&WHITE).map_err(e)?;
+    let (top, body) = root.split_vertically(40);
+    top.titled(title, ("sans-serif", 20)).map_err(e)?;
+    // A smooth curve: the printed grid may be coarse.
+    let n = 600.max(ol.response.len());
+    let f0 = ol.grid.f0_hz;
+    let f1 = ol.grid.f1_hz;
+    let freqs: Vec<f64> = (0..n)
+        .map(|i| (f0.ln() + (f1.ln() - f0.ln()) * i as f64 / (n - 1) as f64).exp())
+        .collect();
+    let pts = ol.response_over(&freqs).map_err(|x| x.to_string())?;
+    let blue = RGBColor(40, 90, 200);
+    let red = RGBColor(210, 40, 40);
+    let areas = body.split_evenly((2, 1));
+    for (k, area) in areas.iter().enumerate() {
+        let val = |p: &crate::openloop::FreqPoint| if k == 0 { p.mag_db } else { p.phase_deg };
+        let (y0, y1) = range(
+            pts.iter()
+                .map(val)
+                .chain([if k == 0 { 0.0 } else { -180.0 }]),
+        );
+        let mut chart = ChartBuilder::on(area)
+            .margin_left(10)
+            .margin_right(20)
+            .margin_top(8)
+            .x_label_area_size(40)
+            .y_label_area_size(80)
+            .build_cartesian_2d((f0..f1).log_scale(), y0..y1)
+            .map_err(e)?;
+        chart
+            .configure_mesh()
+            .x_desc("frequency [Hz]")
+            .y_desc(if k == 0 {
+                "|L| [dB]"
+            } else {
+                "phase of L [deg]"
+            })
+            .label_style(("sans-serif", 13))
+            .axis_desc_style(("sans-serif", 14))
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()
+            .map_err(e)?;
+        chart
+            .draw_series(LineSeries::new(
+                pts.iter().map(|p| (p.freq_hz, val(p))),
+                blue.stroke_width(2),
+            ))
+            .map_err(e)?
+            .label(format!("L at {}", ol.signal))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], blue));
+        let level = if k == 0 { 0.0 } else { -180.0 };
+        chart
+            .draw_series(LineSeries::new(
+                vec![(f0, level), (f1, level)],
+                BLACK.mix(0.5),
+            ))
+            .map_err(e)?;
+        if let Some(c) = ol.gain_margin() {
+            chart
+                .draw_series(DashedLineSeries::new(
+                    vec![(c.freq_hz, y0), (c.freq_hz, y1)],
+                    6,
+                    4,
+                    red.into(),
+                ))
+                .map_err(e)?
+                .label(format!(
+                    "phase crossover {:.4} Hz, gain margin {:.2} dB",
+                    c.freq_hz, c.margin
+                ))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], red));
+        }
+        if let Some(c) = ol.phase_margin() {
+            chart
+                .draw_series(DashedLineSeries::new(
+                    vec![(c.freq_hz, y0), (c.freq_hz, y1)],
+                    3,
+                    3,
+                    BLACK.into(),
+                ))
+                .map_err(e)?
+                .label(format!(
+                    "gain crossover {:.4} Hz, phase margin {:.2} deg",
+                    c.freq_hz, c.margin
+                ))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], BLACK));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK.mix(0.3))
+            .label_font(("sans-serif", 13))
+            .position(SeriesLabelPosition::LowerLeft)
+            .draw()
+            .map_err(e)?;
+    }
+    root.present().map_err(e)?;
+    Ok(())
+}
