@@ -1,3 +1,0 @@
-fn main() -> std::process::ExitCode {
-    std::process::ExitCode::from(zbus::cli::node_main(asesim_nodes::DISCIPLINES, "strip"))
-}
