@@ -114,6 +114,38 @@ pub struct RunConfig {
     pub t0_s: f64,
     pub dt_s: f64,
     pub t_end_s: f64,
+    /// End the run early when a mode of a channel is certainly diverging (the
+    /// recorder watches; see `recorder::divergence`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stop_on_divergence: Option<StopOnDivergence>,
+}
+
+/// `[run.stop_on_divergence]`: identify the dominant mode of `channel` on a sliding
+/// window and end the run (status "diverged") when its damping ratio is below
+/// `damping_below` and its amplitude has grown by more than `growth_factor` over the
+/// window. Checked by `recorder::divergence`, which documents the details.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StopOnDivergence {
+    /// A numeric field of a recorded channel, `/node/port:field` (e.g.
+    /// `/wing/sensors:modal_q[0]`).
+    pub channel: String,
+    /// Length of the identification window, s.
+    pub window_s: f64,
+    /// Identify every this many seconds of simulated time (default: window_s / 4).
+    #[serde(default)]
+    pub every_s: Option<f64>,
+    /// Damping ratio below which a mode counts as diverging (default 0).
+    #[serde(default)]
+    pub damping_below: f64,
+    /// Growth of the mode's amplitude over one window that makes the divergence
+    /// certain (default 2).
+    #[serde(default = "two")]
+    pub growth_factor: f64,
+}
+
+fn two() -> f64 {
+    2.0
 }
 
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -144,6 +176,10 @@ pub struct ScenarioFile {
     #[serde(default)]
     pub record: RecordConfig,
     pub node: Vec<NodeConfig>,
+    /// `[visual]`: drawing-only geometry of the Foxglove scene (format and checks in
+    /// `recorder::geometry`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub visual: Option<toml::Table>,
 }
 
 /// Builds a module of one discipline from its node entry. `dir` is the scenario file's
@@ -226,6 +262,24 @@ impl Scenario {
             ));
         }
         let last_step = steps(run).map_err(|m| err("run".into(), m))?;
+        if let Some(d) = &run.stop_on_divergence {
+            let every = d.every_s.unwrap_or(d.window_s);
+            if !(d.window_s.is_finite() && d.window_s > 0.0 && every.is_finite() && every > 0.0) {
+                return Err(err(
+                    "run.stop_on_divergence".into(),
+                    "window_s and every_s must be positive numbers of seconds".into(),
+                ));
+            }
+            if !(d.growth_factor.is_finite()
+                && d.growth_factor > 1.0
+                && d.damping_below.is_finite())
+            {
+                return Err(err(
+                    "run.stop_on_divergence".into(),
+                    format!("growth_factor must be a finite number above 1 (got {}), damping_below finite", d.growth_factor),
+                ));
+            }
+        }
         if file.node.is_empty() {
             return Err(err("node".into(), "the scenario names no node".into()));
         }

@@ -5,7 +5,7 @@
 //! |------------------------|---------------------------|--------------------------------------------|
 //! | `/foxglove/transforms` | `foxglove.FrameTransform` | `world` -> `ned` (fixed) and `ned` -> `body` at every recorded step |
 //! | `/foxglove/scene`      | `foxglove.SceneUpdate`    | the aircraft in `body`, the flight path in `ned` |
-//! | `/foxglove/log`        | `foxglove.Log`            | run start and end, trim controls, non-finite values, errors |
+//! | `/foxglove/log`        | `foxglove.Log`            | run start, nodes joining and finishing, trim controls, non-finite values, divergence, end, errors |
 //!
 //! Frames: `world` is east-north-up (Foxglove's grid is z up), `ned` the simulation's
 //! north-east-down frame (the rotation world -> ned is 180 deg about (1,1,0)/sqrt 2),
@@ -15,14 +15,23 @@
 //! quaternion it is the orientation of the body axes in NED, which is what
 //! `FrameTransform.rotation` holds.
 //!
-//! The aircraft is drawn from [`AircraftGeometry`] (F-16 proportions by default) with
-//! the control surfaces deflected by the recorded `ControlInputs` and, if the run has
-//! elastic motion (`StripMotion`, else `ElasticMotion`), the wing cut into spanwise
-//! segments moved by the recorded plunge and twist times
-//! [`FoxgloveOptions::deform_scale`]. The structural points are taken as evenly spaced
-//! from root to tip of the right wing and mirrored on the left (the messages carry no
-//! coordinates). Everything here is a function of the recorded payloads in step
-//! order, so the derived messages are as deterministic as the raw ones.
+//! The aircraft is drawn from [`AircraftGeometry`]: the dimensions the scenario's
+//! configuration files hold (wing strips of the elastic node's modal or beam file, or
+//! the aero file's reference span and chord; see [`crate::geometry`] for every part
+//! and the `[visual]` table), in the `body` frame. The control surfaces are deflected
+//! by the recorded `ControlInputs`; with a recorded `StripMotion` of one value per
+//! panel, each wing panel is moved by its plunge and twisted about its reference axis
+//! by its twist, both times the deformation scale (`[visual] deform_scale`, else
+//! [`FoxgloveOptions::deform_scale`], 10 by default; written into the entity's
+//! metadata as `deform_scale`). Everything here is a function of the configuration and
+//! of the recorded payloads in step order, so the derived messages are as
+//! deterministic as the raw ones.
+//!
+//! The log's events: run start (with the nodes that joined, in scenario order, for a
+//! distributed run), trim controls, non-finite values, an early stop on divergence
+//! (the identified mode), and the end (complete, diverged, or aborted with the reason).
+//! All are stamped in simulation time (see `docs/foxglove.md` for why no wall-clock
+//! event is recorded).
 
 use serde_json::{json, Value};
 
@@ -37,51 +46,17 @@ pub const TRANSFORMS_TOPIC: &str = "/foxglove/transforms";
 pub const SCENE_TOPIC: &str = "/foxglove/scene";
 pub const LOG_TOPIC: &str = "/foxglove/log";
 
-/// Outline dimensions of the drawn aircraft, body axes, m.
-#[derive(Debug, Clone, PartialEq)]
-pub struct AircraftGeometry {
-    pub fuselage_length_m: f64,
-    pub fuselage_diameter_m: f64,
-    /// Wing span and mean chord; the wing's centre is `wing_x_m` ahead of the c.g.
-    pub span_m: f64,
-    pub chord_m: f64,
-    pub wing_x_m: f64,
-    pub tail_x_m: f64,
-    pub htail_span_m: f64,
-    pub htail_chord_m: f64,
-    pub vtail_height_m: f64,
-    pub vtail_chord_m: f64,
-    /// Tip stores (missiles), one per tip; zero length for none.
-    pub tip_store_length_m: f64,
-    pub tip_store_diameter_m: f64,
-}
-
-impl Default for AircraftGeometry {
-    /// F-16 proportions: span 30 ft (9.144 m) and mean chord 11.32 ft (3.45 m) from
-    /// Stevens & Lewis; length 15.0 m; AIM-9 tip missiles (3.0 m, 0.127 m).
-    fn default() -> Self {
-        Self {
-            fuselage_length_m: 15.0,
-            fuselage_diameter_m: 1.2,
-            span_m: 9.144,
-            chord_m: 3.45,
-            wing_x_m: -0.5,
-            tail_x_m: -6.0,
-            htail_span_m: 5.6,
-            htail_chord_m: 1.8,
-            vtail_height_m: 2.6,
-            vtail_chord_m: 2.5,
-            tip_store_length_m: 3.0,
-            tip_store_diameter_m: 0.127,
-        }
-    }
-}
+pub use crate::geometry::AircraftGeometry;
 
 /// What the derived channels draw.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FoxgloveOptions {
-    pub geometry: AircraftGeometry,
-    /// Elastic displacements and twists are drawn this many times their size.
+    /// The aircraft drawn; `None`: taken from the scenario's configuration files
+    /// ([`AircraftGeometry::from_scenario`]) by the recorder, or
+    /// [`AircraftGeometry::fallback`] where there is no scenario.
+    pub geometry: Option<AircraftGeometry>,
+    /// Elastic displacements and twists are drawn this many times their size (unless
+    /// the geometry's `[visual] deform_scale` says otherwise).
     pub deform_scale: f64,
     /// Simulated time between scene updates, s (the transforms go out every step).
     pub scene_period_s: f64,
@@ -92,7 +67,7 @@ pub struct FoxgloveOptions {
 impl Default for FoxgloveOptions {
     fn default() -> Self {
         Self {
-            geometry: AircraftGeometry::default(),
+            geometry: None,
             deform_scale: 10.0,
             scene_period_s: 0.1,
             path_points: 500,
@@ -120,6 +95,10 @@ pub struct Source {
 #[derive(Debug)]
 pub struct Deriver {
     opt: FoxgloveOptions,
+    geometry: AircraftGeometry,
+    deform_scale: f64,
+    /// Log events waiting for the next step or the end (see [`Deriver::event`]).
+    events: Vec<(u8, String)>,
     sources: Vec<Source>,
     pose: Option<usize>,
     strips: Option<usize>,
@@ -190,7 +169,15 @@ impl Deriver {
         } else {
             1
         };
+        let geometry = opt
+            .geometry
+            .clone()
+            .unwrap_or_else(AircraftGeometry::fallback);
+        let deform_scale = geometry.deform_scale.unwrap_or(opt.deform_scale);
         Self {
+            geometry,
+            deform_scale,
+            events: Vec::new(),
             pose: find(K::RigidBodyState),
             strips: find(K::StripMotion),
             elastic: find(K::ElasticMotion),
@@ -247,6 +234,9 @@ impl Deriver {
                     }
                 }
             }
+        }
+        for (level, text) in std::mem::take(&mut self.events) {
+            out.push(self.log(t_ns, level, text));
         }
         for (i, data) in slot.iter().enumerate() {
             let Some(data) = data else { continue };
@@ -332,38 +322,25 @@ impl Deriver {
         out
     }
 
-    /// Plunge (up, m) and twist (nose up, rad) along the right wing, root to tip.
+    /// Plunge (up, m) and twist (nose up, rad) of each wing panel, from the recorded
+    /// `StripMotion` when it has one value per panel (else the wing is drawn rigid).
     fn deformation(&self, slot: &[Option<&[u8]>]) -> Vec<(f64, f64)> {
         let get = |i: Option<usize>| -> Option<Value> {
             serde_json::from_slice(slot.get(i?)?.as_ref()?).ok()
         };
-        if let Some(s) = get(self.strips) {
-            let f = |k: &str| -> Vec<f64> {
-                s[k].as_array()
-                    .map(|a| a.iter().map(|x| x.as_f64().unwrap_or(0.0)).collect())
-                    .unwrap_or_default()
-            };
-            let (h, t) = (f("plunge_m"), f("twist_rad"));
-            return h
-                .iter()
-                .zip(t.iter().chain(std::iter::repeat(&0.0)))
-                .map(|(a, b)| (*a, *b))
-                .collect();
+        let Some(s) = get(self.strips) else {
+            return Vec::new();
+        };
+        let f = |k: &str| -> Vec<f64> {
+            s[k].as_array()
+                .map(|a| a.iter().map(|x| x.as_f64().unwrap_or(0.0)).collect())
+                .unwrap_or_default()
+        };
+        let (h, t) = (f("plunge_m"), f("twist_rad"));
+        if h.len() != self.geometry.panels.len() || t.len() != h.len() {
+            return Vec::new();
         }
-        if let Some(e) = get(self.elastic) {
-            let pts = |k: &str, i: usize| -> Vec<f64> {
-                e[k].as_array()
-                    .map(|a| a.iter().map(|p| p[i].as_f64().unwrap_or(0.0)).collect())
-                    .unwrap_or_default()
-            };
-            let (z, ry) = (pts("displacement_m", 2), pts("rotation_rad", 1));
-            return z
-                .iter()
-                .zip(ry.iter().chain(std::iter::repeat(&0.0)))
-                .map(|(a, b)| (*a, *b))
-                .collect();
-        }
-        Vec::new()
+        h.into_iter().zip(t).collect()
     }
 
     fn scene(
@@ -373,7 +350,8 @@ impl Deriver {
         controls: Option<&Value>,
         deform: &[(f64, f64)],
     ) -> Value {
-        let g = &self.opt.geometry;
+        let g = &self.geometry;
+        let k = self.deform_scale;
         let ctl = |k: &str| controls.and_then(|c| c[k].as_f64()).unwrap_or(0.0);
         let (elevator, aileron, rudder) =
             (ctl("elevator_rad"), ctl("aileron_rad"), ctl("rudder_rad"));
@@ -381,94 +359,106 @@ impl Deriver {
         let surface = color(0.95, 0.55, 0.1, 1.0);
         let wing_c = color(0.3, 0.5, 0.85, 1.0);
         let mut cubes = Vec::new();
-        let semi = 0.5 * g.span_m;
-        let thickness = 0.12;
-        if deform.is_empty() {
-            cubes.push(cube(
-                [g.wing_x_m, 0.0, 0.0],
-                about(0, 0.0),
-                [g.chord_m, g.span_m, thickness],
-                wing_c.clone(),
-            ));
-        } else {
-            // Spanwise segments at the recorded plunge (up = -z body) and twist (nose up
-            // = +about y), scaled; the left wing mirrors the right.
-            let n = deform.len();
-            let w = semi / n as f64;
-            for (k, &(plunge, twist)) in deform.iter().enumerate() {
-                let y = (k as f64 + 0.5) * w;
-                let z = -self.opt.deform_scale * plunge;
-                let a = self.opt.deform_scale * twist;
-                for side in [1.0, -1.0] {
+        let thickness = 0.02 * g.span_m().max(1.0);
+        let sides: &[f64] = if g.mirror { &[1.0, -1.0] } else { &[1.0] };
+        // Each panel at its recorded plunge (up = -z body) and twist (nose up = +about
+        // y, about the panel's reference axis), scaled; mirrored panels move the same
+        // way (opposite for an antisymmetric set).
+        let semi = g
+            .panels
+            .iter()
+            .map(|p| p.y_m.abs() + 0.5 * p.width_m)
+            .fold(0.0, f64::max);
+        let mut tip_z = [0.0, 0.0];
+        for (i, p) in g.panels.iter().enumerate() {
+            let (plunge, twist) = deform.get(i).copied().unwrap_or((0.0, 0.0));
+            for (j, &side) in sides.iter().enumerate() {
+                let sign = if side < 0.0 && g.antisymmetric {
+                    -1.0
+                } else {
+                    1.0
+                };
+                let a = sign * k * twist;
+                let z = p.z_m - sign * k * plunge;
+                let d = p.leading_edge_x_m - 0.5 * p.chord_m - p.reference_x_m;
+                cubes.push(cube(
+                    [p.reference_x_m + d * a.cos(), side * p.y_m, z - d * a.sin()],
+                    about(1, a),
+                    [p.chord_m, p.width_m, thickness],
+                    wing_c.clone(),
+                ));
+                if (p.y_m.abs() + 0.5 * p.width_m - semi).abs() < 1e-9 {
+                    tip_z[j] = z;
+                }
+            }
+        }
+        // Ailerons on the outer span fraction of the trailing edge of the tip panel's
+        // chord: positive aileron is right trailing edge down (a negative rolling
+        // moment), the left one opposite.
+        if let Some(tip) = g.tip_panel() {
+            let ail_len = g.aileron.span_fraction * semi;
+            let ail_chord = g.aileron.chord_fraction * tip.chord_m;
+            if ail_len > 0.0 && ail_chord > 0.0 {
+                for &side in sides {
                     cubes.push(cube(
-                        [g.wing_x_m, side * y, z],
-                        about(1, a),
-                        [g.chord_m, w, thickness],
-                        wing_c.clone(),
+                        [
+                            tip.leading_edge_x_m - tip.chord_m + 0.5 * ail_chord,
+                            side * (semi - 0.5 * ail_len),
+                            tip.z_m + thickness,
+                        ],
+                        about(1, side * aileron),
+                        [ail_chord, ail_len, 0.5 * thickness],
+                        surface.clone(),
                     ));
                 }
             }
         }
-        // Ailerons at the outer 40 % of the trailing edge: positive aileron is right
-        // trailing edge down (a negative rolling moment), the left one opposite.
-        let ail_len = 0.4 * semi;
-        for side in [1.0, -1.0] {
+        let fus_d = g.fuselage.as_ref().map_or(0.0, |f| f.diameter_m);
+        // All-moving horizontal tail: trailing edge down positive = nose up about y.
+        if let Some(h) = &g.horizontal_tail {
             cubes.push(cube(
-                [
-                    g.wing_x_m - 0.6 * g.chord_m,
-                    side * (semi - 0.5 * ail_len),
-                    0.0,
-                ],
-                about(1, side * aileron),
-                [0.25 * g.chord_m, ail_len, 0.06],
+                [h.x_m, 0.0, 0.0],
+                about(1, elevator),
+                [h.chord_m, h.span_m, 0.7 * thickness],
                 surface.clone(),
             ));
         }
-        // All-moving horizontal tail: trailing edge down positive = nose up about y.
-        cubes.push(cube(
-            [g.tail_x_m, 0.0, 0.0],
-            about(1, elevator),
-            [g.htail_chord_m, g.htail_span_m, 0.08],
-            surface.clone(),
-        ));
         // Fin above the fuselage (up = -z), rudder behind it: trailing edge left
         // positive = leading edge right = positive about z.
-        cubes.push(cube(
-            [
-                g.tail_x_m + 0.3,
-                0.0,
-                -0.5 * g.vtail_height_m - 0.4 * g.fuselage_diameter_m,
-            ],
-            about(2, 0.0),
-            [g.vtail_chord_m, 0.08, g.vtail_height_m],
-            grey.clone(),
-        ));
-        cubes.push(cube(
-            [
-                g.tail_x_m - 0.6 * g.vtail_chord_m,
-                0.0,
-                -0.5 * g.vtail_height_m - 0.4 * g.fuselage_diameter_m,
-            ],
-            about(2, rudder),
-            [0.3 * g.vtail_chord_m, 0.06, 0.8 * g.vtail_height_m],
-            surface,
-        ));
-        let mut cylinders = vec![cylinder_x(
-            [0.0, 0.0, 0.0],
-            g.fuselage_length_m,
-            g.fuselage_diameter_m,
-            grey,
-        )];
-        if g.tip_store_length_m > 0.0 {
-            let tip = deform
-                .last()
-                .map(|d| -self.opt.deform_scale * d.0)
-                .unwrap_or(0.0);
-            for side in [1.0, -1.0] {
+        if let Some(v) = &g.vertical_tail {
+            let zc = -0.5 * v.height_m - 0.4 * fus_d;
+            cubes.push(cube(
+                [v.x_m, 0.0, zc],
+                about(2, 0.0),
+                [v.chord_m, 0.7 * thickness, v.height_m],
+                grey.clone(),
+            ));
+            cubes.push(cube(
+                [v.x_m - 0.65 * v.chord_m, 0.0, zc],
+                about(2, rudder),
+                [0.3 * v.chord_m, 0.5 * thickness, 0.8 * v.height_m],
+                surface,
+            ));
+        }
+        let mut cylinders = Vec::new();
+        if let Some(f) = &g.fuselage {
+            cylinders.push(cylinder_x(
+                [f.nose_x_m - 0.5 * f.length_m, 0.0, 0.0],
+                f.length_m,
+                f.diameter_m,
+                grey,
+            ));
+        }
+        if let (Some(st), Some(tip)) = (&g.tip_store, g.tip_panel()) {
+            for (j, &side) in sides.iter().enumerate() {
                 cylinders.push(cylinder_x(
-                    [g.wing_x_m, side * semi, tip],
-                    g.tip_store_length_m,
-                    g.tip_store_diameter_m,
+                    [
+                        tip.leading_edge_x_m - 0.5 * tip.chord_m,
+                        side * semi,
+                        tip_z[j],
+                    ],
+                    st.length_m,
+                    st.diameter_m,
                     color(0.9, 0.9, 0.9, 1.0),
                 ));
             }
@@ -481,8 +471,9 @@ impl Deriver {
             "lifetime": zero,
             "frame_locked": true,
             "metadata": [
-                { "key": "deform_scale", "value": format!("{}", self.opt.deform_scale) },
-                { "key": "elastic_points", "value": deform.len().to_string() },
+                { "key": "deform_scale", "value": format!("{}", self.deform_scale) },
+                { "key": "elastic_panels", "value": deform.len().to_string() },
+                { "key": "geometry", "value": g.source.clone() },
             ],
             "arrows": [], "cubes": cubes, "spheres": [], "cylinders": cylinders,
             "lines": [], "triangles": [], "texts": [], "models": [],
@@ -517,6 +508,14 @@ impl Deriver {
         json!({ "deletions": [], "entities": entities })
     }
 
+    /// A log event (level as foxglove.Log: 1 debug, 2 info, 3 warning, 4 error, 5
+    /// fatal), written with the next step's derived messages, or at the end. Events
+    /// must be raised at points that are the same on every run of one configuration
+    /// (before the first step, at a step, at the end) to keep the file deterministic.
+    pub fn event(&mut self, level: u8, text: String) {
+        self.events.push((level, text));
+    }
+
     /// Time of the last step seen, ns.
     pub fn last_time_ns(&self) -> u64 {
         self.last_t_ns
@@ -525,15 +524,25 @@ impl Deriver {
     /// The run-end log message.
     pub fn finish(&mut self, ending: &crate::Ending, complete_steps: u64) -> Vec<(Derived, Value)> {
         let t = self.last_t_ns;
-        match ending {
+        let mut out: Vec<_> = std::mem::take(&mut self.events)
+            .into_iter()
+            .map(|(level, text)| self.log(t, level, text))
+            .collect();
+        out.push(match ending {
             crate::Ending::Complete => {
-                vec![self.log(t, 2, format!("run complete: {complete_steps} steps"))]
+                self.log(t, 2, format!("run complete: {complete_steps} steps"))
             }
-            crate::Ending::Aborted(r) => vec![self.log(
+            crate::Ending::Diverged(r) => self.log(
+                t,
+                3,
+                format!("run stopped early, diverged, after {complete_steps} complete steps: {r}"),
+            ),
+            crate::Ending::Aborted(r) => self.log(
                 t,
                 4,
                 format!("run aborted after {complete_steps} complete steps: {r}"),
-            )],
-        }
+            ),
+        });
+        out
     }
 }

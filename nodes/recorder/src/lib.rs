@@ -24,7 +24,9 @@
 //! # Ok(()) }
 //! ```
 
+pub mod divergence;
 pub mod foxglove;
+pub mod geometry;
 
 use lockstep::{Scenario, Sink};
 use mcap::records::{MessageHeader, Metadata};
@@ -42,6 +44,8 @@ pub enum RecordError {
     Io { path: PathBuf, message: String },
     #[error("{path}: MCAP: {message}")]
     Mcap { path: PathBuf, message: String },
+    #[error("{path}: {message}")]
+    Config { path: PathBuf, message: String },
     #[error("payload for {topic} at step {step}: {message}")]
     Payload {
         topic: String,
@@ -63,6 +67,8 @@ pub struct RunMeta {
 #[derive(Debug, Clone, PartialEq)]
 pub enum Ending {
     Complete,
+    /// Stopped early by `[run.stop_on_divergence]`: why (the identified mode).
+    Diverged(String),
     Aborted(String),
 }
 
@@ -89,6 +95,9 @@ pub struct Recorder {
     complete_steps: u64,
     messages: u64,
     fox: Option<Fox>,
+    /// `[run.stop_on_divergence]`, and its verdict once reached.
+    watch: Option<divergence::Watcher>,
+    diverged: Option<divergence::Verdict>,
 }
 
 /// The derived Foxglove channels: the deriver and (channel id, sequence) of each.
@@ -244,8 +253,18 @@ impl Recorder {
                     scenario.run().dt_s,
                     scenario.last_step
                 );
-                let deriver =
-                    foxglove::Deriver::new(opt.clone(), sources, scenario.run().dt_s, start);
+                let mut opt = opt.clone();
+                if opt.geometry.is_none() {
+                    opt.geometry = Some(
+                        geometry::AircraftGeometry::from_scenario(scenario).map_err(|e| {
+                            RecordError::Config {
+                                path: scenario.path.clone(),
+                                message: format!("Foxglove scene geometry: {e}"),
+                            }
+                        })?,
+                    );
+                }
+                let deriver = foxglove::Deriver::new(opt, sources, scenario.run().dt_s, start);
                 let mut add = |name: &str, schema: &str, t: &str| -> Result<u16, RecordError> {
                     let sid = w
                         .add_schema(name, "jsonschema", schema.as_bytes())
@@ -315,7 +334,27 @@ impl Recorder {
             metadata: md,
         })
         .map_err(mc)?;
+        let watch = match &scenario.run().stop_on_divergence {
+            None => None,
+            Some(cfg) => {
+                let topics: Vec<String> = channels.iter().map(|c| c.topic.clone()).collect();
+                Some(
+                    divergence::Watcher::new(
+                        cfg,
+                        &topics,
+                        scenario.run().t0_s,
+                        scenario.run().dt_s,
+                    )
+                    .map_err(|message| RecordError::Config {
+                        path: scenario.path.clone(),
+                        message,
+                    })?,
+                )
+            }
+        };
         Ok(Self {
+            watch,
+            diverged: None,
             path: path.to_owned(),
             writer: Some(w),
             channels,
@@ -346,9 +385,26 @@ impl Recorder {
         self.complete_steps
     }
 
-    /// Whether every channel's value at the last step is written.
+    /// Whether every channel's value at the last step is written, or the run was
+    /// found diverging (nothing more will be recorded).
     pub fn is_complete(&self) -> bool {
-        self.complete_steps > self.last_step
+        self.complete_steps > self.last_step || self.diverged.is_some()
+    }
+
+    /// The divergence found (`[run.stop_on_divergence]`), if any: the recording ends
+    /// at its step.
+    pub fn diverged(&self) -> Option<&divergence::Verdict> {
+        self.diverged.as_ref()
+    }
+
+    /// Adds an event to the Foxglove log (when the Foxglove channels are on), stamped
+    /// with the next recorded step's time or, if none follows, the last one's. Call it
+    /// only at points that are the same on every run of one configuration (see
+    /// [`foxglove::Deriver::event`]).
+    pub fn log_event(&mut self, level: u8, text: String) {
+        if let Some(f) = self.fox.as_mut() {
+            f.deriver.event(level, text);
+        }
     }
 
     /// The channel index of output `port` of `node`, if it is recorded.
@@ -367,7 +423,7 @@ impl Recorder {
         stage: u8,
         payload: &Payload,
     ) -> Result<(), RecordError> {
-        if stage != 1 && !self.stages {
+        if stage != 1 && !self.stages || self.diverged.is_some() {
             return Ok(());
         }
         let Some(ch) = self.channels.get(channel) else {
@@ -393,9 +449,26 @@ impl Recorder {
                 break;
             }
             let ((step, stage), slot) = entry.remove_entry();
+            let watched = match (&self.watch, stage) {
+                (Some(w), 1) => slot.get(w.channel).cloned().flatten(),
+                _ => None,
+            };
             self.write_slot(step, stage, slot)?;
             if stage == 1 {
                 self.complete_steps = self.complete_steps.max(step + 1);
+            }
+            if let (Some(w), Some(data)) = (self.watch.as_mut(), watched) {
+                let verdict = w.push(step, &data).map_err(|message| RecordError::Config {
+                    path: self.path.clone(),
+                    message,
+                })?;
+                if let Some(v) = verdict {
+                    self.log_event(3, format!("instability: {}; stopping the run", v.text));
+                    self.diverged = Some(v);
+                    // Nothing after this step is recorded.
+                    self.pending.clear();
+                    break;
+                }
             }
         }
         Ok(())
@@ -446,6 +519,11 @@ impl Recorder {
     /// short), the `asesim.end` metadata, the summary and the index, and closes the
     /// file. Safe to call more than once.
     pub fn finish(&mut self, ending: Ending) -> Result<(), RecordError> {
+        // A run found diverging ends diverged, however its processes then stopped.
+        let ending = match &self.diverged {
+            Some(v) => Ending::Diverged(v.text.clone()),
+            None => ending,
+        };
         let pending = std::mem::take(&mut self.pending);
         for ((step, stage), slot) in pending {
             self.write_slot(step, stage, slot)?;
@@ -467,8 +545,19 @@ impl Recorder {
         let mut md = BTreeMap::new();
         let (status, reason) = match &ending {
             Ending::Complete => ("complete", String::new()),
+            Ending::Diverged(r) => ("diverged", r.clone()),
             Ending::Aborted(r) => ("aborted", r.clone()),
         };
+        if let Some(v) = &self.diverged {
+            md.insert("diverged_step".to_owned(), v.step.to_string());
+            md.insert("diverged_t_s".to_owned(), format!("{:?}", v.t_s));
+            md.insert("diverged_freq_hz".to_owned(), format!("{:?}", v.freq_hz));
+            md.insert(
+                "diverged_damping_ratio".to_owned(),
+                format!("{:?}", v.damping_ratio),
+            );
+            md.insert("diverged_growth".to_owned(), format!("{:?}", v.growth));
+        }
         md.insert("status".to_owned(), status.to_owned());
         md.insert("reason".to_owned(), reason);
         md.insert("complete_steps".to_owned(), complete_steps.to_string());

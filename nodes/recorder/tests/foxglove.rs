@@ -228,15 +228,106 @@ fn elastic_wing_is_drawn_deformed() {
         .find(|m| m.log_time == sc.log_time)
         .unwrap();
     let plunge = motion.json["plunge_m"].as_array().unwrap();
+    let twist = motion.json["twist_rad"].as_array().unwrap();
     let cubes = sc.json["entities"][0]["cubes"].as_array().unwrap();
-    // Two wing segments (right, left) per strip, then 2 ailerons, the tail, fin and rudder.
-    assert_eq!(cubes.len(), 2 * plunge.len() + 5);
-    // The tip segment sits at -10 x plunge (body z down, plunge up; scale 10).
+    // A cantilever wing on its own (no rigid body): one panel per strip of the modal
+    // file, not mirrored, then one aileron; no fuselage or tail.
+    assert_eq!(cubes.len(), plunge.len() + 1);
+    assert_eq!(plunge.len(), 20);
+    // The tip panel moves by 10 x its plunge (body z down, plunge up; scale 10) and
+    // turns by 10 x its twist about the elastic axis: its chord centre (0.9144 m aft
+    // of the leading edge, 0.310896 m aft of the axis at 0.603504 m) drops by
+    // 0.310896 sin(10 twist) when the nose goes up. Tolerance: round-off.
     let n = plunge.len();
-    let tip = &cubes[2 * (n - 1)];
-    let want = -10.0 * f(&plunge[n - 1]);
-    assert!((f(&tip["pose"]["position"]["z"]) - want).abs() <= 1e-12 * want.abs().max(1.0));
-    assert!(f(&plunge[n - 1]) != 0.0, "the wing moves in this run");
+    let tip = &cubes[n - 1];
+    let (h, th) = (f(&plunge[n - 1]), f(&twist[n - 1]));
+    let d = -0.9144 + 0.603504;
+    let want_z = -10.0 * h - d * (10.0 * th).sin();
+    let want_x = -0.603504 + d * (10.0 * th).cos();
+    let p = &tip["pose"]["position"];
+    assert!((f(&p["z"]) - want_z).abs() <= 1e-12, "{p} vs z {want_z}");
+    assert!((f(&p["x"]) - want_x).abs() <= 1e-12, "{p} vs x {want_x}");
+    let q = &tip["pose"]["orientation"];
+    assert!((f(&q["y"]) - (5.0 * th).sin()).abs() <= 1e-12, "{q}");
+    assert!(h != 0.0 && th != 0.0, "the wing moves in this run");
+    assert_eq!(sc.json["entities"][0]["metadata"][0]["value"], "10");
+    validate(&msgs, &dir);
+}
+
+/// The wing drawn from the configuration: its span and chord are the config files'.
+#[test]
+fn the_drawn_wing_has_the_configured_span_and_chord() {
+    use recorder::geometry::AircraftGeometry;
+    // Wing extent in body y and chords of the wing panels (the first `n` cubes).
+    let extent = |cubes: &[serde_json::Value]| {
+        let lo = cubes
+            .iter()
+            .map(|c| f(&c["pose"]["position"]["y"]) - 0.5 * f(&c["size"]["y"]))
+            .fold(f64::INFINITY, f64::min);
+        let hi = cubes
+            .iter()
+            .map(|c| f(&c["pose"]["position"]["y"]) + 0.5 * f(&c["size"]["y"]))
+            .fold(f64::NEG_INFINITY, f64::max);
+        hi - lo
+    };
+    // F-16 (Stevens & Lewis, aero.toml [reference]): span 30 ft = 9.144 m, mean chord
+    // 11.32 ft = 3.450336 m, drawn as span x MAC; its leading edge 0.35 cbar ahead of
+    // the c.g. (mass.toml cg = -0.35 cbar from the MAC leading edge). Tolerance: the
+    // foot conversion's round-off.
+    let s = scenario("f16_level.toml", 0.1);
+    let g = AircraftGeometry::from_scenario(&s).unwrap();
+    assert!((g.span_m() - 9.144).abs() < 1e-12, "{g:?}");
+    assert!(g.mirror && g.fuselage.is_some() && g.horizontal_tail.is_some());
+    assert!(g.tip_store.is_none(), "the F-16 configs hold no tip store");
+    let dir = scratch("geom");
+    let out = dir.join("f16.mcap");
+    record(&s, &out, true);
+    let msgs = read(&out);
+    let sc = &msgs
+        .iter()
+        .find(|m| m.topic == "/foxglove/scene")
+        .unwrap()
+        .json;
+    let cubes = sc["entities"][0]["cubes"].as_array().unwrap();
+    let wing = &cubes[..2];
+    assert!((extent(wing) - 9.144).abs() < 1e-12);
+    for c in wing {
+        assert!((f(&c["size"]["x"]) - 3.450336).abs() < 1e-12, "{c}");
+        let le = f(&c["pose"]["position"]["x"]) + 0.5 * f(&c["size"]["x"]);
+        assert!((le - 0.35 * 3.450336).abs() < 1e-12, "leading edge {le}");
+    }
+    // Control surfaces deflected: the all-moving tail at the trim elevator
+    // (-0.011205115206262781 rad, f16_level.toml), a rotation about body y.
+    let tail = &cubes[4];
+    let e = -0.011205115206262781_f64;
+    assert!(
+        (f(&tail["pose"]["orientation"]["y"]) - (0.5 * e).sin()).abs() < 1e-15,
+        "{tail}"
+    );
+    // Goland wing (Goland 1945: semi-span 20 ft = 6.096 m, chord 6 ft = 1.8288 m): the
+    // 20 strips of the modal file, and of the beam file's [strips] layout.
+    for (file, store) in [
+        ("goland_flutter.toml", false),
+        ("goland_tip_store_flutter.toml", true),
+    ] {
+        let g = AircraftGeometry::from_scenario(&scenario(file, 0.01)).unwrap();
+        assert_eq!(g.panels.len(), 20, "{file}");
+        assert!((g.span_m() - 6.096).abs() < 1e-12, "{file}: {}", g.span_m());
+        assert!(
+            g.panels.iter().all(|p| (p.chord_m - 1.8288).abs() < 1e-15),
+            "{file}"
+        );
+        assert!(
+            !g.mirror && g.fuselage.is_none(),
+            "{file}: a cantilever wing alone"
+        );
+        // The tip store: the strip node's missile cross-section 0.0127 m^2, i.e. a
+        // 0.127 m (5 in) diameter.
+        assert_eq!(g.tip_store.is_some(), store, "{file}");
+        if let Some(t) = &g.tip_store {
+            assert!((t.diameter_m - 0.127).abs() < 2e-4, "{t:?}");
+        }
+    }
     validate(&msgs, &dir);
 }
 
