@@ -201,6 +201,21 @@ fn pump(ep: &mut Endpoint, seen: &mut BTreeMap<String, Seen>, timeout: Duration)
     Ok(())
 }
 
+/// Each node's computing and waiting time, from its last heartbeat.
+fn figures(seen: &BTreeMap<String, Seen>) -> Vec<NodeFigures> {
+    seen.iter()
+        .filter(|(n, _)| !n.starts_with('_'))
+        .map(|(n, s)| {
+            let st = s.status.as_ref();
+            NodeFigures {
+                name: n.clone(),
+                compute: Duration::from_nanos(st.map_or(0, |x| x.compute_ns)),
+                wait: Duration::from_nanos(st.map_or(0, |x| x.wait_ns)),
+            }
+        })
+        .collect()
+}
+
 fn phase(s: &Seen) -> Option<NodePhase> {
     s.status.as_ref().map(|st| st.phase)
 }
@@ -260,16 +275,35 @@ fn coordinate(
 
     // Start, repeated until every participant says it runs.
     let t0 = Instant::now();
-    let granted = |now: Instant| -> u64 {
-        match opts.realtime {
+    // With [run.stop_on_divergence] the recorder watches for divergence: no node may
+    // run further than `lookahead` steps past what the recorder has recorded (its
+    // heartbeat's step), so that a stop comes soon after the step it is decided at.
+    let stop = scenario
+        .run()
+        .stop_on_divergence
+        .as_ref()
+        .filter(|_| opts.recorder);
+    let lookahead = stop.map_or(0, |d| ((d.window_s / dt).round() as u64).max(200));
+    let recorded = |seen: &BTreeMap<String, Seen>| -> u64 {
+        seen.get(RECORDER)
+            .and_then(|s| s.status.as_ref())
+            .map_or(0, |st| st.step)
+    };
+    let granted = |now: Instant, recorded: u64| -> u64 {
+        let paced = match opts.realtime {
             None => last_step,
             Some(x) => {
                 let k = (now.duration_since(t0).as_secs_f64() * x / dt).floor();
                 (k as u64).min(last_step)
             }
+        };
+        if stop.is_some() {
+            paced.min(recorded.saturating_add(lookahead))
+        } else {
+            paced
         }
     };
-    let mut last_grant = granted(Instant::now());
+    let mut last_grant = granted(Instant::now(), recorded(seen));
     send(Control::Start {
         last_step,
         granted_step: last_grant,
@@ -306,10 +340,33 @@ fn coordinate(
                 last_start = now;
             }
         }
-        let g = granted(now);
-        if g != last_grant {
+        let g = granted(now, recorded(seen));
+        if g > last_grant {
             send(Control::Grant { up_to_step: g })?;
             last_grant = g;
+        }
+        // The recorder done before the last step: it found the run diverging and has
+        // closed its file there; end the run (cleanly: the nodes of such a scenario
+        // accept an early end).
+        if stop.is_some() {
+            if let Some(st) = seen.get(RECORDER).and_then(|s| s.status.as_ref()) {
+                if st.phase == NodePhase::Done && st.step <= last_step {
+                    progress.finish();
+                    eprintln!(
+                        "asesim clock: run stopped early after {} recorded steps: {}",
+                        st.step,
+                        st.error.clone().unwrap_or_else(|| "diverged".into())
+                    );
+                    let steps = st.step.saturating_sub(1);
+                    return Ok(RunSummary {
+                        steps,
+                        sim_time_s: steps as f64 * dt,
+                        wall: t0.elapsed(),
+                        nodes: figures(seen),
+                        hops_per_stage: scenario.hops_per_stage,
+                    });
+                }
+            }
         }
         for (n, s) in seen.iter() {
             let st = s.status.as_ref();
@@ -341,23 +398,11 @@ fn coordinate(
         if seen.values().all(|s| phase(s) == Some(NodePhase::Done)) {
             progress.finish();
             let wall = t0.elapsed();
-            let nodes = seen
-                .iter()
-                .filter(|(n, _)| !n.starts_with('_'))
-                .map(|(n, s)| {
-                    let st = s.status.as_ref();
-                    NodeFigures {
-                        name: n.clone(),
-                        compute: Duration::from_nanos(st.map_or(0, |x| x.compute_ns)),
-                        wait: Duration::from_nanos(st.map_or(0, |x| x.wait_ns)),
-                    }
-                })
-                .collect();
             return Ok(RunSummary {
                 steps: last_step,
                 sim_time_s: last_step as f64 * dt,
                 wall,
-                nodes,
+                nodes: figures(seen),
                 hops_per_stage: scenario.hops_per_stage,
             });
         }

@@ -62,7 +62,17 @@ pub fn run_node(scenario: &Scenario, node: &str, run_id: &str, z: &ZenohArgs) ->
     ep.declare_alive()?;
     ep.start_heartbeat()?;
 
-    let result = serve(&mut ep, &mut part, &mut hello, &routes, &publishers);
+    // With [run.stop_on_divergence] the coordinator may end the run before the last
+    // step (the recorder found it diverging): that end is a clean one.
+    let may_end_early = run.stop_on_divergence.is_some();
+    let result = serve(
+        &mut ep,
+        &mut part,
+        &mut hello,
+        &routes,
+        &publishers,
+        may_end_early,
+    );
     if let Err(e) = &result {
         let msg = format!("{e:#}");
         ep.set_status(|s| {
@@ -83,6 +93,7 @@ fn serve(
     hello: &mut Hello,
     routes: &HashMap<(String, String), Vec<usize>>,
     publishers: &[zenoh::pubsub::Publisher<'static>],
+    may_end_early: bool,
 ) -> Result<()> {
     let run = ep.run_id.clone();
     let mut started = false;
@@ -165,7 +176,7 @@ fn serve(
                     Control::Grant { up_to_step } => part.grant(up_to_step),
                     Control::Abort { reason } => bail!("run aborted by the coordinator: {reason}"),
                     Control::End => {
-                        if finished {
+                        if finished || may_end_early {
                             return Ok(());
                         }
                         bail!("the coordinator ended the run before this node finished");

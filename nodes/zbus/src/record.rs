@@ -30,7 +30,9 @@ pub fn run_recorder(
     let mut ep = Endpoint::open(z, run_id, RECORDER)?;
     ep.subscribe_all_data()?;
     ep.subscribe_control()?;
-    ep.watch_alive(Some(COORDINATOR))?;
+    // Every participant's token: the coordinator's (the run is over when it goes) and
+    // the nodes' (a node lost mid-run goes into the log).
+    ep.watch_alive(None)?;
     let nodes: BTreeSet<String> = scenario
         .nodes
         .iter()
@@ -40,16 +42,22 @@ pub fn run_recorder(
     ep.declare_alive()?;
     ep.start_heartbeat()?;
 
-    let result = serve(&mut ep, &mut rec, &mut hello, run_id);
+    let result = serve(&mut ep, &mut rec, &mut hello, run_id, scenario);
     let ending = match &result {
         Ok(()) => Ending::Complete,
         Err(e) => Ending::Aborted(format!("{e:#}")),
     };
     let fin = rec.finish(ending);
+    let diverged = rec.diverged().map(|v| v.text.clone());
     ep.set_status(|s| {
         s.step = rec.complete_steps();
         match (&result, &fin) {
-            (Ok(()), Ok(())) => s.phase = NodePhase::Done,
+            (Ok(()), Ok(())) => {
+                s.phase = NodePhase::Done;
+                // Done before the last step: the run diverged; the coordinator ends it
+                // and says why (this text).
+                s.error = diverged.clone();
+            }
             (Err(e), _) => {
                 s.phase = NodePhase::Failed;
                 s.error = Some(format!("{e:#}"));
@@ -85,7 +93,11 @@ fn wait_for_end(ep: &mut Endpoint) {
                     return;
                 }
             }
-            Ok(Some(Event::Alive { present: false, .. })) | Err(_) => return,
+            Ok(Some(Event::Alive {
+                name,
+                present: false,
+            })) if name == COORDINATOR => return,
+            Err(_) => return,
             _ => {}
         }
         if ep.signalled.load(Ordering::Relaxed) {
@@ -94,7 +106,51 @@ fn wait_for_end(ep: &mut Endpoint) {
     }
 }
 
-fn serve(ep: &mut Endpoint, rec: &mut Recorder, hello: &mut Hello, run: &str) -> Result<()> {
+/// The log events of the run's start: every node joined (the recorder heard each
+/// one's hello before it could be ready, and the coordinator starts only when all are
+/// ready), in scenario order, so the same on every run.
+fn log_joins(rec: &mut Recorder, scenario: &Scenario) {
+    for n in &scenario.nodes {
+        rec.log_event(
+            2,
+            format!(
+                "node '{}' joined ({} / {}, {}) and is ready",
+                n.config.name, n.config.discipline, n.config.module, n.discipline.binary
+            ),
+        );
+    }
+}
+
+/// The log events of a complete (or diverged) recording: each node's last recorded
+/// step, in scenario order.
+fn log_leaves(rec: &mut Recorder, scenario: &Scenario) {
+    let last = rec.complete_steps().saturating_sub(1);
+    let early = rec.diverged().is_some();
+    for n in &scenario.nodes {
+        rec.log_event(
+            2,
+            if early {
+                format!(
+                    "node '{}' leaves: stopped by the coordinator after step {last}",
+                    n.config.name
+                )
+            } else {
+                format!(
+                    "node '{}' done: its last step ({last}) is recorded",
+                    n.config.name
+                )
+            },
+        );
+    }
+}
+
+fn serve(
+    ep: &mut Endpoint,
+    rec: &mut Recorder,
+    hello: &mut Hello,
+    run: &str,
+    scenario: &Scenario,
+) -> Result<()> {
     let mut started = false;
     let mut coordinator_seen = false;
     loop {
@@ -119,6 +175,7 @@ fn serve(ep: &mut Endpoint, rec: &mut Recorder, hello: &mut Hello, run: &str) ->
                             decode_for_run(run, &bytes, &format!("message on {node}/{port}"))?;
                         rec.record(ch, env.step, env.stage, &env.payload)?;
                         if rec.is_complete() {
+                            log_leaves(rec, scenario);
                             return Ok(());
                         }
                     }
@@ -127,6 +184,7 @@ fn serve(ep: &mut Endpoint, rec: &mut Recorder, hello: &mut Hello, run: &str) ->
                     Control::Start { .. } => {
                         if !started && hello.complete() {
                             started = true;
+                            log_joins(rec, scenario);
                             ep.set_status(|s| s.phase = NodePhase::Running);
                             ep.publish_status_now()?;
                         }
@@ -137,11 +195,25 @@ fn serve(ep: &mut Endpoint, rec: &mut Recorder, hello: &mut Hello, run: &str) ->
                     }
                     Control::Grant { .. } => {}
                 },
-                Event::Alive { present, .. } => {
+                Event::Alive { name, present } if name == COORDINATOR => {
                     if present {
                         coordinator_seen = true;
                     } else if coordinator_seen {
                         bail!("the coordinator went away");
+                    }
+                }
+                Event::Alive { name, present } => {
+                    // A node lost mid-run (the coordinator aborts the run for it).
+                    // When is a matter of wall time: the event carries the last
+                    // complete step, and such a run's file is not reproducible anyway.
+                    if !present && started && scenario.node(&name).is_some() {
+                        rec.log_event(
+                            4,
+                            format!(
+                                "node '{name}' lost (its liveliness token dropped) after step {} was recorded",
+                                rec.complete_steps().saturating_sub(1)
+                            ),
+                        );
                     }
                 }
                 Event::Status(_) => {}
