@@ -1,9 +1,14 @@
-//! `asesim sweep`: a parameter sweep in parallel with the in-process runner, damping
+//! `asesim sweep`: a parameter sweep in parallel with the in-process runner (or, with
+//! `--distributed`, each point a distributed run as `asesim run` makes it), damping
 //! identified at each point, the boundary by bisection, CSV and a plot with the
 //! linearized eigenvalues overlaid. The analysis is in crate `stability`.
 
 use anyhow::Result;
-use std::path::PathBuf;
+use lockstep::Scenario;
+use stability::record::Series;
+use stability::StabilityError;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct SweepArgs {
@@ -21,9 +26,19 @@ pub struct SweepArgs {
     /// Relative width to which the boundary is bisected.
     #[arg(long, default_value_t = 1e-3)]
     pub tol: f64,
-    /// Worker threads (default: the machine's cores).
+    /// Worker threads: points run at once (default: the machine's cores in-process,
+    /// 1 with --distributed).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Run every point as a distributed run (coordinator, recorder and one process
+    /// per node over zenoh on loopback, as `asesim run` does), each with its own run id,
+    /// and identify the damping from its recording.
+    #[arg(long)]
+    pub distributed: bool,
+    /// With --distributed: the folder for the points' recordings (default: next to
+    /// --out, in PREFIX_runs/); they are kept.
+    #[arg(long, value_name = "DIR")]
+    pub runs_dir: Option<PathBuf>,
     /// Output prefix: writes PREFIX.csv, PREFIX_eigen.csv and PREFIX.svg (or --plot).
     #[arg(long, default_value = "recordings/sweep")]
     pub out: PathBuf,
@@ -44,6 +59,16 @@ pub fn run(a: &SweepArgs) -> Result<()> {
         .as_deref()
         .map(crate::assess::parse_window)
         .transpose()?;
+    if a.distributed {
+        let dir = a.runs_dir.clone().unwrap_or_else(|| {
+            let mut d = a.out.clone().into_os_string();
+            d.push("_runs");
+            PathBuf::from(d)
+        });
+        std::fs::create_dir_all(&dir)?;
+        opts.runner = Some(std::sync::Arc::new(DistributedRunner::new(dir)));
+        opts.threads = 1;
+    }
     if let Some(t) = a.threads {
         opts.threads = t.max(1);
     }
@@ -100,4 +125,92 @@ pub fn run(a: &SweepArgs) -> Result<()> {
         t.elapsed().as_secs_f64()
     );
     Ok(())
+}
+
+/// Runs each sweep point as a distributed run (the code of `asesim run`) and reads its
+/// recording back: the point's scenario is written next to the sweep's scenario file
+/// (so that the relative paths in it resolve the same) under a hidden name, removed
+/// after the run.
+#[derive(Debug)]
+pub struct DistributedRunner {
+    dir: PathBuf,
+    next: AtomicUsize,
+}
+
+impl DistributedRunner {
+    pub fn new(dir: PathBuf) -> Self {
+        Self {
+            dir,
+            next: AtomicUsize::new(0),
+        }
+    }
+}
+
+/// Removes the point's scenario file when the run is over, however it ended.
+struct Remove(PathBuf);
+
+impl Drop for Remove {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
+
+impl stability::sweep::PointRunner for DistributedRunner {
+    fn run(&self, s: &Scenario, _channels: &[String]) -> Result<Series, StabilityError> {
+        let i = self.next.fetch_add(1, Ordering::SeqCst);
+        let err = |m: String| StabilityError::Sweep(format!("distributed point {i}: {m}"));
+        // Distinct run ids, so that points run at once do not hear each other.
+        let mut base: String = s
+            .run()
+            .name
+            .chars()
+            .filter(|c| c.is_ascii_alphanumeric() || *c == '_' || *c == '-')
+            .take(40)
+            .collect();
+        if base.is_empty() || base.starts_with('_') {
+            base.insert(0, 's');
+        }
+        let run_id = format!("{base}-{}-p{i}", std::process::id());
+        let text = toml::to_string(&s.file).map_err(|e| err(e.to_string()))?;
+        let stem = s
+            .path
+            .file_stem()
+            .and_then(|x| x.to_str())
+            .unwrap_or("scenario");
+        let file = s
+            .path
+            .with_file_name(format!(".{stem}.sweep-{run_id}.toml"));
+        std::fs::write(&file, text)
+            .map_err(|e| err(format!("cannot write {}: {e}", file.display())))?;
+        let _remove = Remove(file.clone());
+        let out = self.dir.join(format!("{run_id}.mcap"));
+        let l = crate::launch::Launch {
+            scenario: file,
+            out: out.clone(),
+            realtime: None,
+            run_id: Some(run_id),
+            hang_timeout_s: 1.5,
+            quiet: true,
+            foxglove: false,
+        };
+        crate::launch::distributed(&l).map_err(|e| err(format!("{e:#}")))?;
+        let mut series = stability::record::read(Path::new(&out))?;
+        // The nodes' outputs only, as the in-process capture has them (a recording may
+        // hold other channels too, e.g. Foxglove's).
+        let topics: Vec<String> = s
+            .channels()
+            .iter()
+            .map(|(n, p, _)| format!("/{n}/{p}:"))
+            .collect();
+        let keep: Vec<bool> = series
+            .names
+            .iter()
+            .map(|n| topics.iter().any(|t| n.starts_with(t.as_str())))
+            .collect();
+        let mut k = keep.iter();
+        series.names.retain(|_| *k.next().unwrap_or(&false));
+        let mut k = keep.iter();
+        series.data.retain(|_| *k.next().unwrap_or(&false));
+        Ok(series)
+    }
 }

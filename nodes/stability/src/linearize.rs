@@ -244,11 +244,22 @@ pub fn eigen(a: &DMatrix<f64>) -> Result<Vec<Eigen>, StabilityError> {
             continue;
         }
         // Round-off of the eigen-solver: a pole within 1e-10 of the matrix's scale of
-        // an axis is on it (e.g. the zero poles of positions and heading).
+        // the origin or of the real axis is on it (e.g. the zero poles of positions and
+        // heading); an oscillatory pole is on the imaginary axis only within 1e-10 of
+        // its own modulus, so that a loop's neutral point is found to that precision.
         let tiny = 1e-10 * norm_a;
+        let at_origin = l.norm() <= tiny;
         let l = Complex::new(
-            if l.re.abs() <= tiny { 0.0 } else { l.re },
-            if l.im.abs() <= tiny { 0.0 } else { l.im },
+            if at_origin || l.re.abs() <= 1e-10 * l.norm() {
+                0.0
+            } else {
+                l.re
+            },
+            if at_origin || l.im.abs() <= tiny {
+                0.0
+            } else {
+                l.im
+            },
         );
         let v = inverse_iteration(&ac, l, norm_a);
         let w = inverse_iteration(&at, l, norm_a);

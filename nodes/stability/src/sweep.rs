@@ -10,6 +10,7 @@
 
 use crate::assess::{assess_signals, AssessOptions, AssessedMode};
 use crate::linearize::{linearize, Eigen};
+use crate::record::Series;
 use crate::StabilityError;
 use lockstep::linear::System;
 use lockstep::scenario::{load_toml, ScenarioFile};
@@ -176,6 +177,8 @@ pub struct SweepOptions {
     pub linearize: bool,
     /// Counts the points run so far (for a progress display), if given.
     pub done: Option<std::sync::Arc<AtomicUsize>>,
+    /// How each point is run (default: [`InProcessRunner`]).
+    pub runner: Option<std::sync::Arc<dyn PointRunner>>,
 }
 
 impl Default for SweepOptions {
@@ -187,6 +190,7 @@ impl Default for SweepOptions {
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
             linearize: true,
             done: None,
+            runner: None,
         }
     }
 }
@@ -234,15 +238,40 @@ pub struct Sweep {
     pub linear_boundary: Option<f64>,
 }
 
-/// (node, port) -> (topic, the selected fields or None for all).
-type Wanted = BTreeMap<(usize, usize), (String, Option<Vec<String>>)>;
+/// How the time histories of one sweep point are produced: in-process by default
+/// ([`InProcessRunner`]); `asesim sweep --distributed` passes one that runs each point
+/// as a distributed run and reads its recording. Either way the damping is identified
+/// from the returned [`Series`] by the same code ([`identify`]).
+pub trait PointRunner: Send + Sync + std::fmt::Debug {
+    /// Runs `scenario` (the sweep's scenario with the parameter set; its `file` holds
+    /// the changed configuration) and returns its step-boundary channels, or only the
+    /// topics `channels` selects (empty: all) when that is cheaper.
+    fn run(&self, scenario: &Scenario, channels: &[String]) -> Result<Series, StabilityError>;
+}
 
-/// Records the selected numeric fields at every step boundary.
+/// Runs a point with the in-process runner, capturing the channels as a recording of
+/// the same run would hold them (the same names, order and samples as
+/// [`crate::record::read`] gives for its MCAP).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct InProcessRunner;
+
+impl PointRunner for InProcessRunner {
+    fn run(&self, s: &Scenario, channels: &[String]) -> Result<Series, StabilityError> {
+        let mut cap = capture_for(s, channels)?;
+        InProcess::new(s)?.run(&mut cap)?;
+        cap.into_series(s)
+    }
+}
+
+/// (node, port) -> topic, for the topics to capture.
+type Wanted = BTreeMap<(usize, usize), String>;
+
+/// Records every numeric field of the wanted topics at every step boundary (stage 1),
+/// as `record::from_bytes` reads them back from a recording.
 struct Capture {
     want: Wanted,
-    names: Vec<String>,
-    index: BTreeMap<String, usize>,
-    data: Vec<Vec<f64>>,
+    /// topic -> field -> samples, and the steps seen per topic.
+    topics: BTreeMap<String, (usize, BTreeMap<String, Vec<f64>>)>,
 }
 
 impl Sink for Capture {
@@ -257,80 +286,97 @@ impl Sink for Capture {
         if stage != 1 {
             return Ok(());
         }
-        let Some((prefix, fields)) = self.want.get(&(node, port)) else {
+        let Some(topic) = self.want.get(&(node, port)) else {
             return Ok(());
         };
-        for (f, v) in p.numeric_fields() {
-            if let Some(sel) = fields {
-                if !sel.contains(&f) {
-                    continue;
-                }
-            }
-            let name = format!("{prefix}:{f}");
-            let i = match self.index.get(&name) {
-                Some(&i) => i,
-                None => {
-                    if step != 0 {
-                        continue;
-                    }
-                    self.names.push(name.clone());
-                    self.data.push(Vec::new());
-                    self.index.insert(name, self.data.len() - 1);
-                    self.data.len() - 1
-                }
-            };
-            self.data[i].push(v);
+        let (k, fields) = self.topics.entry(topic.clone()).or_default();
+        // A recording keeps the samples of a topic up to its first gap.
+        if step as usize != *k {
+            return Ok(());
         }
+        for (f, v) in p.numeric_fields() {
+            let col = fields.entry(f).or_default();
+            if col.len() == *k {
+                col.push(v);
+            }
+        }
+        *k += 1;
         Ok(())
     }
 }
 
+impl Capture {
+    fn into_series(self, s: &Scenario) -> Result<Series, StabilityError> {
+        let mut names = Vec::new();
+        let mut data: Vec<Vec<f64>> = Vec::new();
+        let mut len = usize::MAX;
+        for (topic, (k, fields)) in self.topics {
+            for (f, col) in fields {
+                if col.len() != k {
+                    continue;
+                }
+                len = len.min(col.len());
+                names.push(format!("{topic}:{f}"));
+                data.push(col);
+            }
+        }
+        if names.is_empty() {
+            return Err(StabilityError::Sweep(format!(
+                "{}: the run gave no numeric channel",
+                s.path.display()
+            )));
+        }
+        for c in &mut data {
+            c.truncate(len);
+        }
+        Ok(Series {
+            path: s.path.clone(),
+            t0_s: s.run().t0_s,
+            dt_s: s.run().dt_s,
+            names,
+            data,
+            truncated: None,
+        })
+    }
+}
+
+/// The topic of a channel spec (`/node/port[:field]`, leading slash optional).
+fn spec_topic(c: &str) -> String {
+    let c = if c.starts_with('/') {
+        c.to_owned()
+    } else {
+        format!("/{c}")
+    };
+    c.split_once(':').map_or(c.clone(), |x| x.0.to_owned())
+}
+
 fn capture_for(s: &Scenario, channels: &[String]) -> Result<Capture, StabilityError> {
+    check_channels(s, channels)?;
+    let topics: Vec<String> = channels.iter().map(|c| spec_topic(c)).collect();
     let mut want: Wanted = BTreeMap::new();
+    for (ni, n) in s.nodes.iter().enumerate() {
+        for (pi, o) in n.outputs.iter().enumerate() {
+            let topic = format!("/{}/{}", n.config.name, o.name);
+            if channels.is_empty() || topics.contains(&topic) {
+                want.insert((ni, pi), topic);
+            }
+        }
+    }
+    Ok(Capture {
+        want,
+        topics: BTreeMap::new(),
+    })
+}
+
+/// Every channel spec names a topic of the scenario; the error lists them.
+pub fn check_channels(s: &Scenario, channels: &[String]) -> Result<(), StabilityError> {
     let all: Vec<String> = s
         .channels()
         .iter()
         .map(|(n, p, _)| format!("/{n}/{p}"))
         .collect();
-    for (ni, n) in s.nodes.iter().enumerate() {
-        for (pi, o) in n.outputs.iter().enumerate() {
-            let topic = format!("/{}/{}", n.config.name, o.name);
-            if channels.is_empty() {
-                want.insert((ni, pi), (topic, None));
-                continue;
-            }
-            for c in channels {
-                let c = if c.starts_with('/') {
-                    c.clone()
-                } else {
-                    format!("/{c}")
-                };
-                let (t, f) = match c.split_once(':') {
-                    Some((t, f)) => (t.to_owned(), Some(f.to_owned())),
-                    None => (c.clone(), None),
-                };
-                if t != topic {
-                    continue;
-                }
-                let e = want
-                    .entry((ni, pi))
-                    .or_insert_with(|| (topic.clone(), Some(Vec::new())));
-                match (f, &mut e.1) {
-                    (Some(f), Some(v)) => v.push(f),
-                    (None, sel) => *sel = None,
-                    _ => {}
-                }
-            }
-        }
-    }
     for c in channels {
-        let c2 = if c.starts_with('/') {
-            c.clone()
-        } else {
-            format!("/{c}")
-        };
-        let t = c2.split_once(':').map_or(c2.as_str(), |x| x.0);
-        if !all.iter().any(|a| a == t) {
+        if !all.contains(&spec_topic(c)) {
             return Err(StabilityError::UnknownChannel {
                 channel: c.clone(),
                 path: s.path.clone(),
@@ -338,11 +384,65 @@ fn capture_for(s: &Scenario, channels: &[String]) -> Result<Capture, StabilityEr
             });
         }
     }
-    Ok(Capture {
-        want,
-        names: Vec::new(),
-        index: BTreeMap::new(),
-        data: Vec::new(),
+    Ok(())
+}
+
+/// The least damped oscillatory mode identified in the selected channels of `series`
+/// (all when `channels` is empty), or why there is none. Channels that do not vary
+/// are left out (they carry no mode and only slow the fit). The one identification of
+/// every sweep point, in-process or distributed.
+pub fn identify(
+    series: &Series,
+    channels: &[String],
+    assess: &AssessOptions,
+) -> Result<(Option<AssessedMode>, Option<String>), StabilityError> {
+    let mut idx: Vec<usize> = if channels.is_empty() {
+        (0..series.names.len()).collect()
+    } else {
+        let mut v = Vec::new();
+        for c in channels {
+            v.extend(series.select(c)?);
+        }
+        v
+    };
+    idx.sort_unstable();
+    idx.dedup();
+    let mut names = Vec::new();
+    let mut sig: Vec<&[f64]> = Vec::new();
+    for i in idx {
+        let d = &series.data[i];
+        let (lo, hi) = d
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+                (a.min(*x), b.max(*x))
+            });
+        if hi - lo > 1e-12 * hi.abs().max(lo.abs()) {
+            names.push(series.names[i].clone());
+            sig.push(d);
+        }
+    }
+    if sig.is_empty() {
+        return Ok((None, Some("no selected channel varies".to_owned())));
+    }
+    let dt = series.dt_s;
+    let n = sig[0].len();
+    let (k0, k1) = match assess.window {
+        Some((a, b)) => (
+            (((a - series.t0_s) / dt).ceil().max(0.0) as usize).min(n),
+            ((((b - series.t0_s) / dt).floor() as usize) + 1).min(n),
+        ),
+        None => (0, n),
+    };
+    let win: Vec<&[f64]> = sig.iter().map(|x| &x[k0..k1.max(k0)]).collect();
+    Ok(match assess_signals(&names, &win, dt, assess) {
+        Ok(a) => {
+            let m = a.least_damped().cloned();
+            let note = m
+                .is_none()
+                .then(|| "no oscillatory mode identified".to_owned());
+            (m, note)
+        }
+        Err(e) => (None, Some(e.to_string())),
     })
 }
 
@@ -356,51 +456,11 @@ pub fn run_point(s: &Scenario, value: f64, opts: &SweepOptions) -> Result<Point,
 }
 
 fn run_point_inner(s: &Scenario, value: f64, opts: &SweepOptions) -> Result<Point, StabilityError> {
-    let mut cap = capture_for(s, &opts.channels)?;
-    InProcess::new(s)?.run(&mut cap)?;
-    // Channels that do not vary carry no mode (and only slow the fit).
-    let mut names = Vec::new();
-    let mut sig: Vec<&[f64]> = Vec::new();
-    for (n, d) in cap.names.iter().zip(&cap.data) {
-        let (lo, hi) = d
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
-                (a.min(*x), b.max(*x))
-            });
-        if hi - lo > 1e-12 * hi.abs().max(lo.abs()) {
-            names.push(n.clone());
-            sig.push(d);
-        }
-    }
-    let dt = s.run().dt_s;
-    let mut note = None;
-    let identified = if sig.is_empty() {
-        note = Some("no selected channel varies".to_owned());
-        None
-    } else {
-        let n = sig[0].len();
-        let (k0, k1) = match opts.assess.window {
-            Some((a, b)) => (
-                (((a - s.run().t0_s) / dt).ceil().max(0.0) as usize).min(n),
-                ((((b - s.run().t0_s) / dt).floor() as usize) + 1).min(n),
-            ),
-            None => (0, n),
-        };
-        let win: Vec<&[f64]> = sig.iter().map(|x| &x[k0..k1.max(k0)]).collect();
-        match assess_signals(&names, &win, dt, &opts.assess) {
-            Ok(a) => {
-                let m = a.least_damped().cloned();
-                if m.is_none() {
-                    note = Some("no oscillatory mode identified".into());
-                }
-                m
-            }
-            Err(e) => {
-                note = Some(e.to_string());
-                None
-            }
-        }
+    let series = match &opts.runner {
+        Some(r) => r.run(s, &opts.channels)?,
+        None => InProcessRunner.run(s, &opts.channels)?,
     };
+    let (identified, note) = identify(&series, &opts.channels, &opts.assess)?;
     let eigen = if opts.linearize {
         let sys = System::new(s)?;
         linearize(&sys, s.run().t0_s)?.eigen
