@@ -69,7 +69,9 @@ use std::path::Path;
 pub const DISCIPLINE: Discipline = Discipline {
     name: "aero",
     binary: "asesim-aero",
-    modules: &["aero", "engine", "trim_controls"],
+    // `strip` and `wing` are the strip-theory modules of the strip crate: the aerodynamics
+    // node owns all aerodynamics, tables and strips alike.
+    modules: &["aero", "engine", "trim_controls", "strip", "wing"],
     build,
 };
 
@@ -78,6 +80,7 @@ fn build(node: &NodeConfig, dir: &Path) -> Result<Box<dyn Module>, ModuleError> 
         "aero" => Ok(Box::new(AeroModule::from_params(params(node)?, dir)?)),
         "engine" => Ok(Box::new(EngineModule::from_params(params(node)?, dir)?)),
         "trim_controls" => Ok(Box::new(TrimControls::new(params(node)?)?)),
+        "strip" | "wing" => strip::build(node, dir),
         other => Err(ModuleError::new(format!("unknown module '{other}'"))),
     }
 }

@@ -9,7 +9,6 @@
 //! | `asesim-rigid`      | the `rigid` discipline (6-DOF rigid-body dynamics) |
 //! | `asesim-aero`       | the `aero` discipline (table-driven aerodynamics, engine) |
 //! | `asesim-elastic`    | the `elastic` discipline (modal structure) |
-//! | `asesim-strip`      | the `strip` discipline (strip-theory aerodynamics of the elastic wing) |
 //! | `asesim-fcs`        | the `fcs` discipline (flight-control block diagrams) |
 //! | `asesim-replay`     | the `replay` discipline (republishes recorded channels) |
 //!
@@ -29,7 +28,6 @@ pub const DISCIPLINES: &[Discipline] = &[
     rigid::DISCIPLINE,
     aero::DISCIPLINE,
     elastic::DISCIPLINE,
-    strip::DISCIPLINE,
     fcs::DISCIPLINE,
     replay::DISCIPLINE,
 ];

@@ -463,6 +463,46 @@ impl BeamModel {
         (free, rigid)
     }
 
+    /// The aerodynamic strips of the right half, each on a grid point of its own name.
+    fn right_strips(&self) -> Vec<Strip> {
+        let Some(lay) = &self.strips else {
+            return Vec::new();
+        };
+        let (a, b) = self.strip_range();
+        let w = (b - a) / lay.count as f64;
+        (0..lay.count)
+            .map(|i| {
+                let yc = a + (i as f64 + 0.5) * w;
+                let seg = self.segment_at(yc);
+                let name = format!("S{}", i + 1);
+                Strip {
+                    name: name.clone(),
+                    span_station_m: yc,
+                    width_m: w,
+                    chord_m: seg.chord_m.unwrap_or(f64::NAN),
+                    leading_edge_x_m: seg.leading_edge_x_m.unwrap_or(f64::NAN),
+                    reference_axis_x_m: self.elastic_axis_x_m,
+                    z_m: 0.0,
+                    grid: Some(name),
+                    interpolate: None,
+                }
+            })
+            .collect()
+    }
+
+    /// The strips the beam's modal data hold, in their order: the right half, then (with
+    /// `mirror` on a centerline root) the left half's mirror images. The aerodynamics
+    /// node reads them from the beam file so that both nodes use one list.
+    pub fn strip_list(&self) -> Vec<Strip> {
+        let right = self.right_strips();
+        if self.mirror && self.root == Root::Centerline {
+            let left = mirrored(&right);
+            right.into_iter().chain(left).collect()
+        } else {
+            right
+        }
+    }
+
     /// The elastic modes of one set (a clamped root has one set: `set` is ignored).
     pub fn modes(&self, set: BeamSet) -> Result<ModalData, String> {
         let asm = self.assemble();
@@ -556,33 +596,15 @@ impl BeamModel {
                 )
             })
             .collect();
-        let mut strips = Vec::new();
-        if let Some(lay) = &self.strips {
-            let (a, b) = self.strip_range();
-            let w = (b - a) / lay.count as f64;
-            for i in 0..lay.count {
-                let yc = a + (i as f64 + 0.5) * w;
-                let seg = self.segment_at(yc);
-                let name = format!("S{}", i + 1);
-                grids.push((
-                    Grid {
-                        name: name.clone(),
-                        position_m: [x_ea, yc, 0.0],
-                    },
-                    yc,
-                ));
-                strips.push(Strip {
-                    name: name.clone(),
-                    span_station_m: yc,
-                    width_m: w,
-                    chord_m: seg.chord_m.unwrap_or(f64::NAN),
-                    leading_edge_x_m: seg.leading_edge_x_m.unwrap_or(f64::NAN),
-                    reference_axis_x_m: x_ea,
-                    z_m: 0.0,
-                    grid: Some(name),
-                    interpolate: None,
-                });
-            }
+        let mut strips = self.right_strips();
+        for st in &strips {
+            grids.push((
+                Grid {
+                    name: st.name.clone(),
+                    position_m: [x_ea, st.span_station_m, 0.0],
+                },
+                st.span_station_m,
+            ));
         }
         let mut sensors = Vec::new();
         for s in &self.sensors {
@@ -664,16 +686,7 @@ impl BeamModel {
                 })
                 .collect();
             grid_list.extend(left);
-            let ls: Vec<Strip> = strips
-                .iter()
-                .map(|s| Strip {
-                    name: format!("{}L", s.name),
-                    span_station_m: -s.span_station_m,
-                    grid: s.grid.as_ref().map(|g| format!("{g}L")),
-                    ..s.clone()
-                })
-                .collect();
-            strips.extend(ls);
+            strips.extend(mirrored(&strips));
             let lsens: Vec<Sensor> = sensors
                 .iter()
                 .filter(|s| s.position_m.map(|p| p[1] != 0.0).unwrap_or(false))
@@ -701,6 +714,19 @@ impl BeamModel {
             sensors,
         })
     }
+}
+
+/// The left-half images of right-half strips.
+fn mirrored(strips: &[Strip]) -> Vec<Strip> {
+    strips
+        .iter()
+        .map(|s| Strip {
+            name: format!("{}L", s.name),
+            span_station_m: -s.span_station_m,
+            grid: s.grid.as_ref().map(|g| format!("{g}L")),
+            ..s.clone()
+        })
+        .collect()
 }
 
 fn node_at(y: &[f64], at: f64) -> Option<usize> {

@@ -331,6 +331,49 @@ fn the_drawn_wing_has_the_configured_span_and_chord() {
     validate(&msgs, &dir);
 }
 
+/// The `[visual]` table gives what no config file holds, and is checked.
+#[test]
+fn the_visual_table_draws_the_rest_and_rejects_unknown_fields() {
+    use recorder::geometry::AircraftGeometry;
+    let path = root().join("configs/scenarios/f16_level.toml");
+    let (mut sf, text): (ScenarioFile, String) = load_toml(&path).unwrap();
+    sf.run.t_end_s = 0.1;
+    let d = [rigid::DISCIPLINE, aero::DISCIPLINE];
+    sf.visual = Some(toml::toml! {
+        deform_scale = 25.0
+        fuselage = { nose_x_m = 7.7, length_m = 14.8, diameter_m = 1.1 }
+        tip_store = { length_m = 2.87, diameter_m = 0.127 }
+    });
+    let s = Scenario::from_file(&path, text.clone(), sf.clone(), &d).unwrap();
+    let g = AircraftGeometry::from_scenario(&s).unwrap();
+    assert_eq!(g.deform_scale, Some(25.0));
+    let fus = g.fuselage.as_ref().unwrap();
+    assert_eq!((fus.nose_x_m, fus.length_m, fus.diameter_m), (7.7, 14.8, 1.1));
+    // The wing still comes from the aero file; tails from the F-16 proportions.
+    assert!((g.span_m() - 9.144).abs() < 1e-12);
+    assert!(g.horizontal_tail.is_some() && g.tip_store.is_some());
+    // Drawn: the fuselage cylinder 14.8 m long centred 7.4 m behind the nose, a
+    // store on each tip.
+    let dir = scratch("visual");
+    let out = dir.join("v.mcap");
+    record(&s, &out, true);
+    let msgs = read(&out);
+    let sc = &msgs.iter().find(|m| m.topic == "/foxglove/scene").unwrap().json;
+    let cyl = sc["entities"][0]["cylinders"].as_array().unwrap();
+    assert_eq!(cyl.len(), 3);
+    assert_eq!(f(&cyl[0]["size"]["z"]), 14.8);
+    assert!((f(&cyl[0]["pose"]["position"]["x"]) - 0.3).abs() < 1e-12);
+    assert!((f(&cyl[1]["pose"]["position"]["y"]) - 4.572).abs() < 1e-12);
+    assert_eq!(sc["entities"][0]["metadata"][0]["value"], "25");
+    validate(&msgs, &dir);
+    // An unknown field is named with the file.
+    sf.visual = Some(toml::toml! { fuselage = { nose_x_m = 7.7, length_m = 14.8, diameter_m = 1.1, colour = "red" } });
+    let s = Scenario::from_file(&path, text, sf, &d).unwrap();
+    let e = AircraftGeometry::from_scenario(&s).unwrap_err().to_string();
+    assert!(e.contains("f16_level.toml: visual.fuselage"), "{e}");
+    assert!(e.contains("unknown field `colour`"), "{e}");
+}
+
 /// Installs the pinned npm packages of tests/foxglove (package-lock.json) once, if
 /// tests/run.sh has not already.
 fn install_schemas() {

@@ -64,13 +64,14 @@ pub const N_STATES: usize = 13;
 pub const DISCIPLINE: Discipline = Discipline {
     name: "rigid",
     binary: "asesim-rigid",
-    modules: &["rigid_body"],
+    modules: &["rigid_body", "roll"],
     build,
 };
 
 fn build(node: &NodeConfig, dir: &Path) -> Result<Box<dyn Module>, ModuleError> {
     match node.module.as_str() {
         "rigid_body" => Ok(Box::new(RigidModule::from_params(params(node)?, dir)?)),
+        "roll" => Ok(Box::new(roll::RollModule::from_params(params(node)?, dir)?)),
         other => Err(ModuleError::new(format!("unknown module '{other}'"))),
     }
 }
@@ -715,6 +716,10 @@ pub struct RigidParams {
     /// Take an `engine` input (EngineOutput) besides `aero`.
     #[serde(default)]
     pub engine: bool,
+    /// Take an `increment` input (AeroLoads), added to `aero`: the strip loads of the
+    /// elastic wing (the aerodynamics node's `wing` module).
+    #[serde(default)]
+    pub increment: bool,
     #[serde(default)]
     pub gravity: Gravity,
     /// Overrides the file's c.g. position (datum, body axes, m).
@@ -734,6 +739,7 @@ pub struct RigidModule {
     body: RigidBody,
     x0: [f64; N_STATES],
     engine: bool,
+    increment: bool,
     /// Names and positions relative to the c.g., m.
     locations: Vec<(String, [f64; 3])>,
 }
@@ -745,14 +751,16 @@ impl RigidModule {
         if let Some(cg) = p.cg_m {
             mp.cg_m = cg;
         }
-        Self::new(
+        let mut m = Self::new(
             &mp,
             p.gravity,
             p.inverse_mass_per_kg,
             &p.initial,
             p.engine,
             &p.locations,
-        )
+        )?;
+        m.increment = p.increment;
+        Ok(m)
     }
 
     pub fn new(
@@ -800,6 +808,7 @@ impl RigidModule {
             body: RigidBody::new(mp, gravity, inverse_mass_per_kg),
             x0,
             engine,
+            increment: false,
             locations,
         })
     }
@@ -815,6 +824,10 @@ impl RigidModule {
         } else {
             None
         };
+        if self.increment {
+            let i = u.get_as::<AeroLoads>(1 + usize::from(self.engine))?;
+            return Ok(Loads::from_messages(&add_increment(a, i), e));
+        }
         Ok(Loads::from_messages(a, e))
     }
 
@@ -823,6 +836,19 @@ impl RigidModule {
         self.body
             .derivatives(x, &l)
             .map_err(|e| ModuleError::new(e.to_string()))
+    }
+}
+
+/// The aerodynamic loads `a` with the force, moment and alpha-dot terms of an increment
+/// `i` added (air data stay those of `a`).
+pub fn add_increment(a: &AeroLoads, i: &AeroLoads) -> AeroLoads {
+    let sum = |x: [f64; 3], y: [f64; 3]| [x[0] + y[0], x[1] + y[1], x[2] + y[2]];
+    AeroLoads {
+        force_body_n: sum(a.force_body_n, i.force_body_n),
+        moment_body_n_m: sum(a.moment_body_n_m, i.moment_body_n_m),
+        force_per_alpha_dot_n_s: sum(a.force_per_alpha_dot_n_s, i.force_per_alpha_dot_n_s),
+        moment_per_alpha_dot_n_m_s: sum(a.moment_per_alpha_dot_n_m_s, i.moment_per_alpha_dot_n_m_s),
+        ..*a
     }
 }
 
@@ -838,10 +864,14 @@ impl Module for RigidModule {
         if self.engine {
             v.push(InputSpec::new("engine", PayloadKind::EngineOutput));
         }
+        if self.increment {
+            v.push(InputSpec::new("increment", PayloadKind::AeroLoads));
+        }
         v
     }
     fn outputs(&self) -> Vec<OutputSpec> {
-        let ft: &[usize] = if self.engine { &[0, 1] } else { &[0] };
+        let all = [0, 1, 2];
+        let ft = &all[..1 + usize::from(self.engine) + usize::from(self.increment)];
         vec![
             OutputSpec::new("state", PayloadKind::RigidBodyState, &[]),
             OutputSpec::new("accel", PayloadKind::BodyAccelerations, ft),
@@ -920,6 +950,7 @@ impl Module for RigidModule {
     }
 }
 
+pub mod roll;
 #[cfg(test)]
 #[allow(clippy::unwrap_used, clippy::panic)]
 mod tests;

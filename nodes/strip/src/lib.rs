@@ -32,7 +32,7 @@
 //! ```toml
 //! [[node]]
 //! name = "aero"
-//! discipline = "strip"
+//! discipline = "aero"
 //! module = "strip"
 //! inputs = { motion = "wing/strip_motion" }
 //! [node.params]
@@ -75,6 +75,7 @@
 //! assert!((l.lift_n[0] - q * 1.0 * 2.0 * std::f64::consts::PI * 0.01).abs() < 1e-9);
 //! ```
 
+pub mod aircraft;
 pub mod cantilever;
 pub mod linear;
 pub mod section;
@@ -91,17 +92,25 @@ use std::f64::consts::PI;
 use std::path::Path;
 use theory::{Motion, Section};
 
-/// The discipline entry (to be merged into the aerodynamics node binary).
+/// The strip modules: `strip` (a clamped wing in a wind tunnel: fixed density and
+/// airspeed) and `wing` (the wings of a flying aircraft, [`aircraft::Wing`]).
+pub const MODULES: &[&str] = &["strip", "wing"];
+
+/// The strip modules alone as a discipline named `aero`, for tools and tests that run
+/// only the strips. The aerodynamics node serves them together with the table-driven
+/// modules (`aero::DISCIPLINE`, binary `asesim-aero`); do not list both.
 pub const DISCIPLINE: Discipline = Discipline {
-    name: "strip",
-    binary: "asesim-strip",
-    modules: &["strip"],
+    name: "aero",
+    binary: "asesim-aero",
+    modules: MODULES,
     build,
 };
 
-fn build(node: &NodeConfig, dir: &Path) -> Result<Box<dyn Module>, ModuleError> {
+/// Builds one of [`MODULES`].
+pub fn build(node: &NodeConfig, dir: &Path) -> Result<Box<dyn Module>, ModuleError> {
     match node.module.as_str() {
         "strip" => build_strip(node, dir),
+        "wing" => Ok(Box::new(aircraft::Wing::from_node(node, dir)?)),
         other => Err(ModuleError::new(format!("unknown module '{other}'"))),
     }
 }
@@ -192,7 +201,10 @@ pub fn linear_system(
     let find = |name: &str, discipline: &str| {
         scenario
             .node(name)
-            .filter(|n| n.discipline.name == discipline)
+            .filter(|n| {
+                n.discipline.name == discipline
+                    && (discipline != DISCIPLINE.name || n.config.module == "strip")
+            })
             .ok_or_else(|| {
                 ModuleError::new(format!(
                     "the scenario has no {discipline} node named '{name}'"

@@ -24,7 +24,7 @@ fn load(name: &str, speed_m_s: f64, model: Option<&str>, damping_ratio: Option<f
     let path = scenario_path(name);
     let (mut file, text): (ScenarioFile, String) = load_toml(&path).unwrap();
     for n in &mut file.node {
-        if n.discipline == "strip" {
+        if n.module == "strip" {
             n.params
                 .insert("speed_m_s".into(), toml::Value::Float(speed_m_s));
             if let Some(m) = model {
@@ -333,11 +333,7 @@ fn strip_count_mismatch_is_reported_with_node_and_step() {
     // error naming the node and both counts.
     let path = scenario_path(GOLAND);
     let (mut file, text): (ScenarioFile, String) = load_toml(&path).unwrap();
-    let aero = file
-        .node
-        .iter_mut()
-        .find(|n| n.discipline == "strip")
-        .unwrap();
+    let aero = file.node.iter_mut().find(|n| n.module == "strip").unwrap();
     aero.params.remove("modal_file");
     let uniform: toml::Table =
         toml::from_str("span_m = 6.096\ncount = 19\nsemichord_m = 0.9144\na = -0.34\n").unwrap();
