@@ -132,6 +132,79 @@ fn the_foxglove_log_of_a_distributed_run_is_deterministic() {
     validate(&a, &d);
 }
 
+/// A node killed mid-run: the log of the aborted recording names it (the abort reason
+/// from the coordinator, ERROR), after the joins.
+#[test]
+fn a_lost_node_is_in_the_log() {
+    use std::process::{Command, Stdio};
+    let d = scratch("diverge-lost");
+    let scenario = asesim_tests::long_oscillator(&d, 600.0);
+    let out = d.join("lost.mcap");
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let hub = format!("tcp/127.0.0.1:{port}");
+    let s = lockstep::Scenario::load(&scenario, asesim_nodes::DISCIPLINES).unwrap();
+    let base = |b: &str| {
+        let mut c = Command::new(asesim_tests::bin(b));
+        c.arg("--scenario")
+            .arg(&scenario)
+            .args(["--run-id", "lost"])
+            .stderr(Stdio::null());
+        c
+    };
+    let mut children = Vec::new();
+    let mut c = base("asesim-clock");
+    c.args(["--listen", &hub, "--realtime", "5"]);
+    children.push(("clock".to_owned(), c.spawn().unwrap()));
+    let mut c = base("asesim-recorder");
+    c.args([
+        "--connect",
+        &hub,
+        "--listen",
+        "tcp/127.0.0.1:0",
+        "--foxglove",
+        "--out",
+    ])
+    .arg(&out);
+    children.push(("recorder".to_owned(), c.spawn().unwrap()));
+    for n in &s.nodes {
+        let mut c = base(n.discipline.binary);
+        c.args([
+            "--connect",
+            &hub,
+            "--listen",
+            "tcp/127.0.0.1:0",
+            "--node",
+            &n.config.name,
+        ]);
+        children.push((n.config.name.clone(), c.spawn().unwrap()));
+    }
+    std::thread::sleep(Duration::from_millis(2500));
+    let victim = children.iter_mut().find(|(n, _)| n == "mass_b").unwrap();
+    victim.1.kill().unwrap();
+    for (_, c) in &mut children {
+        asesim_tests::wait_timeout(c, Duration::from_secs(20));
+    }
+    let rec = read_mcap(&out);
+    assert_eq!(rec.metadata["asesim.end"]["status"], "aborted");
+    let log = log_lines(&rec);
+    let text: Vec<&str> = log.iter().map(|l| l.2.as_str()).collect();
+    assert!(
+        text.iter().any(|t| t.starts_with("node 'mass_b' joined")),
+        "{text:?}"
+    );
+    let last = log.last().unwrap();
+    assert_eq!(last.1, 4, "{last:?}");
+    assert!(
+        last.2.starts_with("run aborted after") && last.2.contains("mass_b"),
+        "{last:?}"
+    );
+    validate(&rec, &d);
+}
+
 /// Every Foxglove message against the official schemas, with ajv (as
 /// nodes/recorder/tests/foxglove.rs does; tests/run.sh installs the npm packages).
 fn validate(rec: &Recording, dir: &Path) {

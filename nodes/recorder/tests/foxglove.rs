@@ -348,7 +348,10 @@ fn the_visual_table_draws_the_rest_and_rejects_unknown_fields() {
     let g = AircraftGeometry::from_scenario(&s).unwrap();
     assert_eq!(g.deform_scale, Some(25.0));
     let fus = g.fuselage.as_ref().unwrap();
-    assert_eq!((fus.nose_x_m, fus.length_m, fus.diameter_m), (7.7, 14.8, 1.1));
+    assert_eq!(
+        (fus.nose_x_m, fus.length_m, fus.diameter_m),
+        (7.7, 14.8, 1.1)
+    );
     // The wing still comes from the aero file; tails from the F-16 proportions.
     assert!((g.span_m() - 9.144).abs() < 1e-12);
     assert!(g.horizontal_tail.is_some() && g.tip_store.is_some());
@@ -358,7 +361,11 @@ fn the_visual_table_draws_the_rest_and_rejects_unknown_fields() {
     let out = dir.join("v.mcap");
     record(&s, &out, true);
     let msgs = read(&out);
-    let sc = &msgs.iter().find(|m| m.topic == "/foxglove/scene").unwrap().json;
+    let sc = &msgs
+        .iter()
+        .find(|m| m.topic == "/foxglove/scene")
+        .unwrap()
+        .json;
     let cyl = sc["entities"][0]["cylinders"].as_array().unwrap();
     assert_eq!(cyl.len(), 3);
     assert_eq!(f(&cyl[0]["size"]["z"]), 14.8);
@@ -367,7 +374,9 @@ fn the_visual_table_draws_the_rest_and_rejects_unknown_fields() {
     assert_eq!(sc["entities"][0]["metadata"][0]["value"], "25");
     validate(&msgs, &dir);
     // An unknown field is named with the file.
-    sf.visual = Some(toml::toml! { fuselage = { nose_x_m = 7.7, length_m = 14.8, diameter_m = 1.1, colour = "red" } });
+    sf.visual = Some(
+        toml::toml! { fuselage = { nose_x_m = 7.7, length_m = 14.8, diameter_m = 1.1, colour = "red" } },
+    );
     let s = Scenario::from_file(&path, text, sf, &d).unwrap();
     let e = AircraftGeometry::from_scenario(&s).unwrap_err().to_string();
     assert!(e.contains("f16_level.toml: visual.fuselage"), "{e}");

@@ -43,6 +43,15 @@
 //! fails reports `Failed` (4) with `error: Some(text)` and exits non-zero; so does one
 //! whose coordinator's liveliness token goes away.
 //!
+//! Early stop (`[run.stop_on_divergence]` in the scenario): the recorder watches a
+//! channel for a diverging mode (`recorder::divergence`). The coordinator then grants
+//! no node more than `max(window, 200)` steps beyond the recorder's heartbeat `step`
+//! (its complete steps); when the recorder reports `Done` with `step <= last_step` (its
+//! `error` field then says why: the identified mode) the coordinator sends
+//! `Control::End`, and in such a scenario a node that has not finished takes that
+//! `End` as a clean end (exit 0). The recording ends at the stop with status
+//! "diverged".
+//!
 //! The lockstep (see the `lockstep` crate docs): for each step `k` in
 //! `0..=last_step` and each stage `s` in 1..=4 (the last step: stage 1 only), a node
 //! publishes each output once the inputs it depends on have arrived stamped (k, s),
