@@ -187,3 +187,223 @@ fn sweep_finds_the_typical_section_flutter_speed() {
     assert!(!r.status.success());
     assert!(r.stderr.contains("'aero.params.sped_m_s'"), "{}", r.stderr);
 }
+
+/// The number after `key` in `line` (up to the next space or comma).
+fn after(line: &str, key: &str) -> f64 {
+    let rest = line
+        .split(key)
+        .nth(1)
+        .unwrap_or_else(|| panic!("no '{key}' in {line}"));
+    rest.trim_start()
+        .split([' ', ',', ')'])
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap_or_else(|e| panic!("{key} in {line}: {e}"))
+}
+
+#[test]
+fn linearize_break_gives_the_analytic_loop() {
+    // tests/configs/stability/third_order_loop.toml (K = 20) broken at the plant input:
+    // L(s) = K/((s+1)(s+2)(s+3)), closed form. Phase crossover at w = sqrt(11) rad/s with
+    // |L| = K/60, gain margin 20 log10(3) dB; the table's rows against the closed form.
+    // Tolerances: the printed digits (6 decimals for Hz and |L| at the crossovers, 3 for
+    // margins, 7 significant for the table's |L|, 4 decimals for its phase).
+    let fig = scratch("break").join("bode.svg");
+    let csv = scratch("break").join("bode.csv");
+    let r = asesim(&[
+        "linearize",
+        "tests/configs/stability/third_order_loop.toml",
+        "--break",
+        "plant.u:values[0]",
+        "--f0",
+        "0.01",
+        "--f1",
+        "10",
+        "--n",
+        "13",
+        "--plot",
+        fig.to_str().unwrap(),
+        "--csv",
+        csv.to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", r.stderr);
+    eprintln!("{}", r.stdout);
+    let k = 20.0;
+    let two_pi = 2.0 * std::f64::consts::PI;
+    let pc = r
+        .stdout
+        .lines()
+        .find(|l| l.starts_with("phase crossover"))
+        .unwrap();
+    let f180 = 11f64.sqrt() / two_pi;
+    assert!((after(pc, "f =") - f180).abs() < 1e-6, "{pc}");
+    assert!((after(pc, "|L| =") - k / 60.0).abs() < 1e-6, "{pc}");
+    assert!(
+        (after(pc, "gain margin") - 20.0 * 3f64.log10()).abs() < 1e-3,
+        "{pc}"
+    );
+    // Gain crossover: (w^2+1)(w^2+4)(w^2+9) = K^2, by bisection on that polynomial.
+    let (mut a, mut b) = (0.0f64, 100.0f64);
+    for _ in 0..200 {
+        let m = 0.5 * (a + b);
+        if (m + 1.0) * (m + 4.0) * (m + 9.0) > k * k {
+            b = m;
+        } else {
+            a = m;
+        }
+    }
+    let wc = (0.5 * (a + b)).sqrt();
+    let gc = r
+        .stdout
+        .lines()
+        .find(|l| l.starts_with("gain crossover"))
+        .unwrap();
+    assert!((after(gc, "f =") - wc / two_pi).abs() < 1e-6, "{gc}");
+    let pm = 180.0 - (wc.atan() + (wc / 2.0).atan() + (wc / 3.0).atan()).to_degrees();
+    assert!((after(gc, "phase margin") - pm).abs() < 1e-3, "{gc}");
+    // The table.
+    let mut n = 0;
+    for l in r.stdout.lines() {
+        let w: Vec<f64> = l
+            .split_whitespace()
+            .map(|x| x.parse::<f64>())
+            .collect::<Result<_, _>>()
+            .unwrap_or_default();
+        if w.len() != 4 {
+            continue;
+        }
+        // The grid: 13 log-spaced points from 0.01 to 10 Hz, 4 per decade (the printed
+        // frequency has 6 decimals only).
+        let f = 0.01 * 10f64.powf(n as f64 / 4.0);
+        assert!((w[0] - f).abs() < 1e-6, "{l} vs {f}");
+        let w = [f, w[1], w[2], w[3]];
+        let w2 = (two_pi * w[0]).powi(2);
+        let mag = k / ((w2 + 1.0) * (w2 + 4.0) * (w2 + 9.0)).sqrt();
+        let phase =
+            -((two_pi * w[0]).atan() + (two_pi * w[0] / 2.0).atan() + (two_pi * w[0] / 3.0).atan())
+                .to_degrees();
+        assert!((w[1] - mag).abs() < 1e-6 * mag, "{l}");
+        assert!((w[3] - phase).abs() < 1e-4, "{l} vs {phase}");
+        n += 1;
+    }
+    assert_eq!(n, 13, "{}", r.stdout);
+    assert!(std::fs::metadata(&fig).unwrap().len() > 1000);
+    assert_eq!(std::fs::read_to_string(&csv).unwrap().lines().count(), 14);
+
+    // Bad input: a signal that is no input of any node lists the inputs; a field that
+    // does not exist lists the payload's fields.
+    let r = asesim(&[
+        "linearize",
+        "tests/configs/stability/third_order_loop.toml",
+        "--break",
+        "plant.y",
+    ]);
+    assert!(!r.status.success());
+    assert!(
+        r.stderr.contains("'plant.y' is not an input of any node")
+            && r.stderr
+                .contains("plant.u (from ctrl/u), ctrl.y (from plant/y)"),
+        "{}",
+        r.stderr
+    );
+    let r = asesim(&[
+        "linearize",
+        "tests/configs/stability/roll_loop_two_nodes.toml",
+        "--break",
+        "body.controls:aileron",
+    ]);
+    assert!(!r.status.success());
+    assert!(
+        r.stderr.contains("no numeric field 'aileron'")
+            && r.stderr
+                .contains("aileron_rad, elevator_rad, rudder_rad, throttle"),
+        "{}",
+        r.stderr
+    );
+}
+
+#[test]
+fn linearize_break_reproduces_the_roll_loop_budget() {
+    // reference/f16/fcs_and_modes.md 2.4, loop "+ servo 52 rad/s, zeta 0.7": -180 deg
+    // crossing 3.34 Hz, |L| there 0.392 at lda_scale 1 (tolerance half the last printed
+    // digit: 0.005 Hz, 0.0005), neutral factor 2.55 (+- 0.01).
+    let r = asesim(&[
+        "linearize",
+        "tests/configs/stability/roll_loop_two_nodes.toml",
+        "--break",
+        "body.controls:aileron_rad",
+    ]);
+    assert!(r.status.success(), "{}", r.stderr);
+    let pc = r
+        .stdout
+        .lines()
+        .find(|l| l.starts_with("phase crossover"))
+        .unwrap();
+    eprintln!("{pc}");
+    assert!((after(pc, "f =") - 3.34).abs() <= 0.005, "{pc}");
+    assert!((after(pc, "|L| =") - 0.392).abs() <= 0.0005, "{pc}");
+    assert!((after(pc, "(factor") - 2.55).abs() <= 0.01, "{pc}");
+    assert!(r.stdout.contains("(stable)"), "{}", r.stdout);
+}
+
+/// The identified damping column of a sweep CSV, by swept value.
+fn ident_damping(csv: &str) -> Vec<(f64, f64)> {
+    csv.lines()
+        .skip(1)
+        .map(|l| {
+            let c: Vec<&str> = l.split(',').collect();
+            (c[0].parse().unwrap(), c[2].parse().unwrap())
+        })
+        .collect()
+}
+
+#[test]
+fn distributed_sweep_identifies_the_same_damping_as_in_process() {
+    // The runs are byte-identical by design (distributed == in-process), and the damping
+    // of both comes from one identification of the same samples: equal to 1e-12.
+    // --tol 0.5 stops the bisection at once (the grid's bracket is narrower), so only
+    // the 3 grid points run.
+    let d = scratch("sweep_distributed");
+    let mut csvs = Vec::new();
+    for (name, extra) in [("inproc", &[][..]), ("dist", &["--distributed"][..])] {
+        let out = d.join(name);
+        let mut args = vec![
+            "sweep",
+            "configs/scenarios/typical_section_flutter.toml",
+            "--vary",
+            "aero.params.speed_m_s=1.8..2.6:3",
+            "--channel",
+            "/wing/strips:twist_rad[0]",
+            "--tol",
+            "0.5",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let r = asesim(&args);
+        assert!(r.status.success(), "{name}: {}", r.stderr);
+        eprintln!("{name}: {}", r.stdout);
+        csvs.push(std::fs::read_to_string(out.with_extension("csv")).unwrap());
+    }
+    let (a, b) = (ident_damping(&csvs[0]), ident_damping(&csvs[1]));
+    assert_eq!(a.len(), 3);
+    assert_eq!(a.len(), b.len());
+    for ((va, za), (vb, zb)) in a.iter().zip(&b) {
+        assert_eq!(va, vb);
+        assert!((za - zb).abs() <= 1e-12, "at {va}: {za} vs {zb}");
+    }
+    // One recording per point, distinct run ids; the points' scenario files removed.
+    let runs: Vec<_> = std::fs::read_dir(d.join("dist_runs"))
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.path().extension().is_some_and(|x| x == "mcap"))
+        .collect();
+    assert_eq!(runs.len(), 3);
+    let left: Vec<_> = std::fs::read_dir(root().join("configs/scenarios"))
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains(".sweep-"))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
+}
