@@ -77,7 +77,17 @@ pub fn add_foxglove(rec: &Recording, out: &Path, opt: &FoxgloveOptions) -> Resul
         "run {run_id} started: {} (foxglove channels added afterwards)",
         get("scenario_path").cloned().unwrap_or_default()
     );
-    let mut der = Deriver::new(opt.clone(), sources, dt_s, start);
+    // The aircraft as the recorder drew it, from the scenario's configuration files
+    // (when they are still where the recorded scenario says; else the F-16 fallback).
+    let mut opt = opt.clone();
+    if opt.geometry.is_none() {
+        opt.geometry = get("scenario")
+            .zip(get("scenario_path"))
+            .and_then(|(t, p)| {
+                recorder::geometry::AircraftGeometry::from_recorded(Path::new(p), t).ok()
+            });
+    }
+    let mut der = Deriver::new(opt, sources, dt_s, start);
     let file = std::fs::File::create(out).map_err(|e| Error::Io {
         path: out.to_owned(),
         message: e.to_string(),
@@ -229,6 +239,11 @@ pub fn add_foxglove(rec: &Recording, out: &Path, opt: &FoxgloveOptions) -> Resul
     let end = rec.metadata.get("asesim.end");
     let ending = match end.and_then(|e| e.get("status")).map(String::as_str) {
         Some("complete") => recorder::Ending::Complete,
+        Some("diverged") => recorder::Ending::Diverged(
+            end.and_then(|e| e.get("reason"))
+                .cloned()
+                .unwrap_or_default(),
+        ),
         _ => recorder::Ending::Aborted(end.and_then(|e| e.get("reason")).cloned().unwrap_or_else(
             || {
                 rec.truncated

@@ -178,9 +178,26 @@ impl AircraftGeometry {
     /// The geometry of `scenario`'s aircraft from its nodes' configuration files and
     /// its `[visual]` table (see the module docs). Errors name the file and field.
     pub fn from_scenario(scenario: &Scenario) -> Result<Self, ConfigError> {
-        let spath = scenario.path.clone();
+        Self::from_file(&scenario.path, &scenario.file)
+    }
+
+    /// As [`AircraftGeometry::from_scenario`], from a recording's `asesim` metadata
+    /// (`scenario_path`, `scenario`: the text), for deriving the Foxglove channels
+    /// afterwards; the configuration files must still be where the scenario says.
+    pub fn from_recorded(scenario_path: &Path, scenario_text: &str) -> Result<Self, ConfigError> {
+        let file: lockstep::scenario::ScenarioFile =
+            lockstep::scenario::parse_toml(scenario_path, scenario_text)?;
+        Self::from_file(scenario_path, &file)
+    }
+
+    /// As [`AircraftGeometry::from_scenario`], from the parsed scenario file at `spath`.
+    pub fn from_file(
+        spath: &Path,
+        file: &lockstep::scenario::ScenarioFile,
+    ) -> Result<Self, ConfigError> {
+        let spath = spath.to_owned();
         let dir = spath.parent().map(Path::to_owned).unwrap_or_default();
-        let visual: Visual = match &scenario.file.visual {
+        let visual: Visual = match &file.visual {
             None => Visual::default(),
             Some(t) => serde_path_to_error::deserialize(toml::Value::Table(t.clone())).map_err(
                 |e: serde_path_to_error::Error<toml::de::Error>| {
@@ -190,10 +207,7 @@ impl AircraftGeometry {
             )?,
         };
         let origin = visual.structure_origin_m.unwrap_or([0.0; 3]);
-        let has_rigid = scenario
-            .nodes
-            .iter()
-            .any(|n| n.config.discipline == "rigid");
+        let has_rigid = file.node.iter().any(|n| n.discipline == "rigid");
         let str_param = |n: &lockstep::NodeConfig, k: &str| -> Option<PathBuf> {
             n.params
                 .get(k)
@@ -206,7 +220,7 @@ impl AircraftGeometry {
         let mut antisymmetric = false;
         let mut store_from_config: Option<TipStore> = None;
         // The elastic node's strips.
-        for n in scenario.nodes.iter().map(|n| &n.config) {
+        for n in &file.node {
             if n.discipline != "elastic" || !panels.is_empty() {
                 continue;
             }
@@ -268,10 +282,9 @@ impl AircraftGeometry {
         }
         // The aerodynamics node's reference wing.
         if panels.is_empty() {
-            let aero = scenario
-                .nodes
+            let aero = file
+                .node
                 .iter()
-                .map(|n| &n.config)
                 .find_map(|n| str_param(n, "aero_file").map(|f| (n, f)));
             let (span, chord, le_x) = match aero {
                 Some((n, f)) => {
@@ -300,7 +313,7 @@ impl AircraftGeometry {
             });
             mirror = true;
         }
-        for n in scenario.nodes.iter().map(|n| &n.config) {
+        for n in &file.node {
             if let Some(a) = n
                 .params
                 .get("tip_store")
