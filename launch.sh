@@ -3,22 +3,33 @@
 # recorder as separate processes over zenoh on loopback (or all in one process with
 # --in-process), and prints a summary.
 #
-#   ./launch.sh [SCENARIO.toml] [--out FILE.mcap] [--realtime X] [--in-process] [--run-id ID] [--foxglove]
+#   ./launch.sh [SCENARIO.toml] [--out FILE.mcap] [--realtime X] [--in-process] [--run-id ID] [--foxglove] [--assess CHANNEL]...
 #
-# With no SCENARIO it runs the project's default scenario. Recordings go to
-# recordings/ unless --out says otherwise. Builds in release mode first if needed.
+# With no SCENARIO it runs the project's default scenario, the paper's missiles-on check
+# case (configs/scenarios/f16_missiles_on.toml), and prints the stability assessment of
+# its roll rate. --assess /node/port:field (repeatable) assesses those channels after any
+# run. Recordings go to recordings/ unless --out says otherwise. Builds in release mode
+# first if needed.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
-default="$root/configs/scenarios/oscillator.toml"
+default="$root/configs/scenarios/f16_missiles_on.toml"
 
 scenario=""
 args=()
+assess=()
+out=""
 while [ $# -gt 0 ]; do
   case "$1" in
     -h|--help)
       sed -n '2,9p' "$0" | sed 's/^# \{0,1\}//'
       exit 0 ;;
-    --out|--realtime|--run-id|--out-dir|--hang-timeout-s)
+    --assess)
+      [ $# -ge 2 ] || { echo "launch.sh: $1 needs a value" >&2; exit 2; }
+      assess+=(--channel "$2"); shift 2 ;;
+    --out)
+      [ $# -ge 2 ] || { echo "launch.sh: $1 needs a value" >&2; exit 2; }
+      out="$2"; args+=("$1" "$2"); shift 2 ;;
+    --realtime|--run-id|--out-dir|--hang-timeout-s)
       [ $# -ge 2 ] || { echo "launch.sh: $1 needs a value" >&2; exit 2; }
       args+=("$1" "$2"); shift 2 ;;
     --in-process|--foxglove)
@@ -30,7 +41,16 @@ while [ $# -gt 0 ]; do
       scenario="$1"; shift ;;
   esac
 done
-scenario="${scenario:-$default}"
+if [ -z "$scenario" ]; then
+  scenario="$default"
+  # The check case's answer: frequency and damping of the roll loop, after the command
+  # step's fast transients (0.5 s).
+  [ ${#assess[@]} -gt 0 ] || assess=(--channel /rigid/state:p_rad_s --window 0.5..3)
+fi
+if [ ${#assess[@]} -gt 0 ] && [ -z "$out" ]; then
+  out="$root/recordings/$(basename "$scenario" .toml).mcap"
+  args+=(--out "$out")
+fi
 case " ${args[*]:-} " in
   *" --out-dir "*) ;;
   *) args+=(--out-dir "$root/recordings") ;;
@@ -40,4 +60,10 @@ esac
 (cd "$root" && cargo build --release --workspace --bins --quiet)
 
 target="${CARGO_TARGET_DIR:-$root/target}"
-exec "$target/release/asesim" run "$scenario" "${args[@]}"
+if [ ${#assess[@]} -eq 0 ]; then
+  exec "$target/release/asesim" run "$scenario" "${args[@]}"
+fi
+"$target/release/asesim" run "$scenario" "${args[@]}"
+echo
+echo "Stability assessment ($out):"
+exec "$target/release/asesim" assess "$out" "${assess[@]}"

@@ -94,8 +94,8 @@ fn both(name: &str, kp_scale: f64) -> (stability::linearize::Eigen, ident::Mode)
 }
 
 /// Issue 6, item 4: identified frequency within 0.5 % and damping within 0.005 of the
-/// linearized eigenvalue of the same model. At kp_scale = 2.6 the roll loop is just past
-/// its boundary (measured: 3.17 Hz, zeta -0.045), the mode the run shows growing.
+/// linearized eigenvalue of the same model. At kp_scale = 2.6 the first elastic mode is
+/// well past its boundary (measured: 6.25 Hz, zeta -0.026), the mode the run shows growing.
 fn check(name: &str) -> stability::linearize::Eigen {
     let (e, m) = both(name, 2.6);
     let df = (m.freq_hz - e.freq_hz) / e.freq_hz;
@@ -140,4 +140,57 @@ fn ten_modes_time_domain_agrees_and_differs_little_from_five() {
         dz
     );
     assert!(df.abs() < 0.005 && dz.abs() < 0.002, "{df} {dz}");
+}
+
+#[test]
+fn flaperon_strips_roll_the_way_the_tables_do() {
+    // The Stevens & Lewis tables (reference/f16/tables.toml): positive aileron gives a
+    // negative rolling moment. The scenario's flaperon strips must agree in sign, or the
+    // modes would be driven against the rigid roll they go with. Their size is strip
+    // theory's (no 3-D tip loss or aileron-gap losses), so only the sign is checked, and
+    // the ratio is printed.
+    let s = load("f16_missiles_on.toml", 1.0, 0.1);
+    let dir = s.path.parent().unwrap().to_path_buf();
+    let node = s.node("wing").unwrap();
+    let mut params = node.config.params.clone();
+    params.insert("elastic".into(), toml::Value::Boolean(false));
+    params.insert("increment".into(), toml::Value::String("total".into()));
+    params.insert("model".into(), toml::Value::String("quasi_steady".into()));
+    let w =
+        strip::aircraft::Wing::new(toml::Value::Table(params).try_into().unwrap(), &dir).unwrap();
+    let st = RigidBodyState {
+        v_m_s: 315.8,
+        alpha_rad: 0.03,
+        beta_rad: 0.0,
+        velocity_body_m_s: [315.8, 0.0, 9.47],
+        p_rad_s: 0.0,
+        q_rad_s: 0.0,
+        r_rad_s: 0.0,
+        phi_rad: 0.0,
+        theta_rad: 0.03,
+        psi_rad: 0.0,
+        body_from_ned: rigid::quat_from_euler(0.0, 0.03, 0.0),
+        position_ned_m: [0.0, 0.0, -4572.0],
+        h_m: 4572.0,
+        gravity_m_s2: 9.80665,
+        quaternion_norm: 1.0,
+    };
+    let c = |da: f64| msgs::ControlInputs {
+        elevator_rad: 0.0,
+        aileron_rad: da,
+        rudder_rad: 0.0,
+        throttle: 0.0,
+    };
+    let (_, strips) = w.evaluate(&st, &c(0.01), None, &[]).unwrap();
+    let (_, none) = w.evaluate(&st, &c(0.0), None, &[]).unwrap();
+    let l_strip = strips.moment_body_n_m[0] - none.moment_body_n_m[0];
+    let mp = rigid::MassProperties::load(&dir.join("../aircraft/f16/mass.toml")).unwrap();
+    let model = aero::AeroModel::load(&dir.join("../aircraft/f16/aero.toml"), mp.cg_m).unwrap();
+    let air = atmos::Atmosphere::Us76.at(4572.0);
+    let l_table = model.loads(&st, &c(0.01), [0.0; 3], &air).moment_body_n_m[0]
+        - model.loads(&st, &c(0.0), [0.0; 3], &air).moment_body_n_m[0];
+    println!(
+        "rolling moment per 0.01 rad aileron: strips {l_strip:.0} N m, tables {l_table:.0} N m"
+    );
+    assert!(l_table < 0.0 && l_strip < 0.0, "{l_strip} {l_table}");
 }

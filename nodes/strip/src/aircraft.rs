@@ -51,8 +51,8 @@
 //! y_inner_m = 1.372
 //! y_outer_m = 3.05
 //! hinge_chord_fraction = 0.81
-//! right_per_rad = -1.0                    # trailing edge down per rad of aileron
-//! left_per_rad = 1.0
+//! right_per_rad = 1.0                     # trailing edge down per rad of aileron
+//! left_per_rad = -1.0
 //! [node.params.tip_store]
 //! y_m = 4.788
 //! normal_force_slope_per_rad = 10.0
