@@ -395,15 +395,29 @@ impl Deriver {
         // Ailerons on the outer span fraction of the trailing edge of the tip panel's
         // chord: positive aileron is right trailing edge down (a negative rolling
         // moment), the left one opposite.
-        if let Some(tip) = g.tip_panel() {
-            let ail_len = g.aileron.span_fraction * semi;
+        let (y_in, y_out) = match (g.aileron.y_inner_m, g.aileron.y_outer_m) {
+            (Some(a), Some(b)) => (a, b),
+            _ => ((1.0 - g.aileron.span_fraction) * semi, semi),
+        };
+        // The panel at the aileron's mid-span gives its chord line.
+        let mid = 0.5 * (y_in + y_out);
+        let at = g
+            .panels
+            .iter()
+            .filter(|p| p.y_m >= 0.0)
+            .min_by(|a, b| (a.y_m - mid).abs().total_cmp(&(b.y_m - mid).abs()));
+        if let Some(tip) = at {
+            let ail_len = y_out - y_in;
             let ail_chord = g.aileron.chord_fraction * tip.chord_m;
             if ail_len > 0.0 && ail_chord > 0.0 {
+                // A wing drawn panel by panel on both sides has its left aileron too.
+                let both = g.mirror || g.panels.iter().any(|p| p.y_m < 0.0);
+                let sides: &[f64] = if both { &[1.0, -1.0] } else { &[1.0] };
                 for &side in sides {
                     cubes.push(cube(
                         [
                             tip.leading_edge_x_m - tip.chord_m + 0.5 * ail_chord,
-                            side * (semi - 0.5 * ail_len),
+                            side * mid,
                             tip.z_m + thickness,
                         ],
                         about(1, side * aileron),

@@ -6,14 +6,15 @@
 //! | part | source |
 //! |---|---|
 //! | wing | the strips of the elastic node's modal file (`modal_file`: its `[[strip]]` tables) or beam file (`beam_file`: its `[strips]` layout over the `[[segment]]`s' `chord_m` and `leading_edge_x_m`), one panel per strip; else the aerodynamics node's `aero_file` `[reference]` span and mean chord as a rectangle (span x MAC), its leading edge placed from the `mass_file` c.g. (which is given from the MAC leading edge) |
-//! | fuselage, tails | `[visual.fuselage]`, `[visual.horizontal_tail]`, `[visual.vertical_tail]`; else, if the scenario has a rigid body, F-16 proportions scaled by the wing span (length 1.64 b, diameter 0.13 b, tail span 0.61 b, fin height 0.28 b); else none (a wing on its own) |
+//! | fuselage, tails | `[visual.fuselage]`, `[visual.horizontal_tail]`, `[visual.vertical_tail]`; else, if the scenario has a rigid body, F-16 proportions scaled by the wing span b and mean chord c (length 1.64 b, diameter 0.13 b, tail span 0.61 b and chord 0.52 c, fin height 0.28 b and chord 0.72 c, placed from the wing's area-weighted chord centre); else none (a wing on its own) |
 //! | tip stores | `[visual.tip_store]`; else a beam `[[lumped]]` mass at the tip named like `missile` or `store`, or the strip node's `[tip_store]` (diameter from its `reference_area_m2`), drawn 2.87 m long (AIM-9) |
-//! | control surfaces | ailerons on the outer `[visual.aileron] span_fraction` (0.4) of each half-span, `chord_fraction` (0.25) of the chord; all-moving horizontal tail; rudder 0.3 of the fin chord |
+//! | control surfaces | ailerons: `[visual.aileron]`, else a node's `[[surface]]` with `control = "aileron"` (its `y_inner_m`..`y_outer_m`, aft of `hinge_chord_fraction`), else the outer 0.4 of each half-span, 0.25 of the chord; all-moving horizontal tail; rudder 0.3 of the fin chord |
 //!
 //! Frames: everything is in the aircraft's `body` frame (x forward, y right, z down, at
 //! the c.g.). The structural frame of the modal and beam files (x aft, y right, z up)
 //! maps to it as `x_b = ox - x_s`, `y_b = oy + y_s`, `z_b = oz - z_s`, with
-//! `(ox, oy, oz)` = `[visual] structure_origin_m` (default: the c.g.). A half-wing
+//! `(ox, oy, oz)` = `[visual] structure_origin_m`, else from a node's
+//! `cg_structural_m` (the c.g. in the structural frame), else the c.g. A half-wing
 //! (all strips at y >= 0) is mirrored to the left when the scenario is a whole aircraft
 //! (it has a rigid body) or the beam's root is on the centerline; the left half of an
 //! antisymmetric beam set (`beam_set = "antisymmetric"`) moves opposite to the right.
@@ -28,7 +29,7 @@
 //! horizontal_tail = { x_m = -6.0, span_m = 5.6, chord_m = 1.8 }
 //! vertical_tail = { x_m = -5.7, height_m = 2.6, chord_m = 2.5 }
 //! tip_store = { length_m = 2.87, diameter_m = 0.127 }
-//! aileron = { span_fraction = 0.4, chord_fraction = 0.25 }
+//! aileron = { span_fraction = 0.4, chord_fraction = 0.25 }   # or y_inner_m, y_outer_m
 //! ```
 
 use lockstep::{ConfigError, Scenario};
@@ -92,6 +93,11 @@ pub struct TipStore {
 pub struct Aileron {
     pub span_fraction: f64,
     pub chord_fraction: f64,
+    /// Its spanwise extent (body y of the right one), m, instead of `span_fraction`.
+    #[serde(default)]
+    pub y_inner_m: Option<f64>,
+    #[serde(default)]
+    pub y_outer_m: Option<f64>,
 }
 
 impl Default for Aileron {
@@ -99,6 +105,8 @@ impl Default for Aileron {
         Self {
             span_fraction: 0.4,
             chord_fraction: 0.25,
+            y_inner_m: None,
+            y_outer_m: None,
         }
     }
 }
@@ -206,7 +214,37 @@ impl AircraftGeometry {
                 },
             )?,
         };
-        let origin = visual.structure_origin_m.unwrap_or([0.0; 3]);
+        // The structural frame's origin in body axes: given, or from a node's c.g. in
+        // the structural frame (`cg_structural_m`, as the strip aerodynamics of a whole
+        // aircraft takes it), else at the c.g.
+        let cg_structural = file.node.iter().find_map(|n| {
+            let v = n.params.get("cg_structural_m")?.as_array()?;
+            let x: Vec<f64> = v.iter().filter_map(toml::Value::as_float).collect();
+            (x.len() == 3).then(|| [x[0], -x[1], x[2]])
+        });
+        let origin = visual
+            .structure_origin_m
+            .or(cg_structural)
+            .unwrap_or([0.0; 3]);
+        // Control surfaces a node describes (`[[surface]]` with control = "aileron",
+        // its span and hinge line), as the strip aerodynamics applies them.
+        let configured_aileron = file.node.iter().find_map(|n| {
+            let list = n.params.get("surface")?.as_array()?;
+            let a = list
+                .iter()
+                .find(|t| t.get("control").and_then(|c| c.as_str()) == Some("aileron"))?;
+            let (yi, yo, hinge) = (
+                get_f64(a, "y_inner_m")?,
+                get_f64(a, "y_outer_m")?,
+                get_f64(a, "hinge_chord_fraction")?,
+            );
+            Some(Aileron {
+                span_fraction: 0.0,
+                chord_fraction: 1.0 - hinge,
+                y_inner_m: Some(origin[1] + yi),
+                y_outer_m: Some(origin[1] + yo),
+            })
+        });
         let has_rigid = file.node.iter().any(|n| n.discipline == "rigid");
         let str_param = |n: &lockstep::NodeConfig, k: &str| -> Option<PathBuf> {
             n.params
@@ -335,7 +373,7 @@ impl AircraftGeometry {
             horizontal_tail: visual.horizontal_tail,
             vertical_tail: visual.vertical_tail,
             tip_store: visual.tip_store.or(store_from_config),
-            aileron: visual.aileron.unwrap_or_default(),
+            aileron: visual.aileron.or(configured_aileron).unwrap_or_default(),
             deform_scale: visual.deform_scale,
         };
         if has_rigid {
@@ -392,10 +430,19 @@ impl AircraftGeometry {
             // F-16 proportions (15.0 m long, 1.2 m across, tail 5.6 m x 1.8 m, fin
             // 2.6 m x 2.5 m on a 9.144 m span) scaled by this wing's span.
             let b = g.span_m();
-            let c = g.tip_panel().map_or(0.38 * b, |p| p.chord_m);
-            let wing_x = g
-                .tip_panel()
-                .map_or(0.0, |p| p.leading_edge_x_m - 0.5 * p.chord_m);
+            // Mean chord (area / span) and the area-weighted chord centre.
+            let area: f64 = g.panels.iter().map(|p| p.chord_m * p.width_m).sum();
+            let width: f64 = g.panels.iter().map(|p| p.width_m).sum();
+            let (c, wing_x) = if area > 0.0 && width > 0.0 {
+                let x: f64 = g
+                    .panels
+                    .iter()
+                    .map(|p| (p.leading_edge_x_m - 0.5 * p.chord_m) * p.chord_m * p.width_m)
+                    .sum();
+                (area / width, x / area)
+            } else {
+                (0.38 * b, 0.0)
+            };
             let length = 1.64 * b;
             g.fuselage.get_or_insert(Fuselage {
                 nose_x_m: wing_x + 0.55 * length,
