@@ -437,6 +437,9 @@ pub struct TrimRequest {
     pub gravity: Gravity,
     /// Overrides the mass file's c.g. (datum, body axes, m).
     pub cg_m: Option<[f64; 3]>,
+    /// A mass file to use instead of the folder's `mass.toml` (relative to the request
+    /// file), e.g. the aircraft with its stores.
+    pub mass_file: Option<String>,
     pub airspeed_m_s: f64,
     pub altitude_m: f64,
     #[serde(default)]
@@ -472,13 +475,19 @@ pub fn trim_request(
     base: &Path,
     label: &str,
 ) -> Result<TrimResult, TrimFileError> {
-    let mut ac = Aircraft::load_dir(
-        &base.join(&req.aircraft),
-        ModelOptions {
-            atmosphere: req.atmosphere,
-            gravity: req.gravity,
-        },
-    )?;
+    let options = ModelOptions {
+        atmosphere: req.atmosphere,
+        gravity: req.gravity,
+    };
+    let dir = base.join(&req.aircraft);
+    let mut ac = match &req.mass_file {
+        None => Aircraft::load_dir(&dir, options)?,
+        Some(m) => {
+            let e = dir.join("engine.toml");
+            let e = e.exists().then_some(e);
+            Aircraft::load(&base.join(m), &dir.join("aero.toml"), e.as_deref(), options)?
+        }
+    };
     if let Some(cg) = req.cg_m {
         ac.set_cg(cg);
     }

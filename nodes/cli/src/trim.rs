@@ -86,6 +86,7 @@ pub fn run(a: &TrimArgs) -> Result<()> {
                     None => rigid::Gravity::default(),
                 },
                 cg_m: None,
+                mass_file: None,
                 airspeed_m_s: v,
                 altitude_m: a.altitude_m,
                 heading_rad: a.heading_rad,

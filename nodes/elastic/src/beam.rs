@@ -32,6 +32,9 @@ pub enum Root {
 pub enum BeamSet {
     Symmetric,
     Antisymmetric,
+    /// Both sets of a mirrored half-wing (`mirror = true`) in one list, by frequency: the
+    /// elastic modes of the whole aircraft, for a model that flies in all six axes.
+    Both,
 }
 
 /// How mode shapes are scaled.
@@ -454,7 +457,8 @@ impl BeamModel {
             (Root::Clamped, _) => (&[UX, UZ, RX, RY, RZ], 0),
             // Mirror symmetry about y = 0: symmetric keeps plunge, pitch and fore-aft
             // free (3 rigid modes), antisymmetric keeps roll and yaw (2).
-            (Root::Centerline, BeamSet::Symmetric) => (&[RX, RZ], 3),
+            // `Both` never gets here ([`BeamModel::modes`] splits it into the two sets).
+            (Root::Centerline, BeamSet::Symmetric | BeamSet::Both) => (&[RX, RZ], 3),
             (Root::Centerline, BeamSet::Antisymmetric) => (&[UX, UZ, RY], 2),
         };
         let free = (0..NDOF * nn)
@@ -505,6 +509,9 @@ impl BeamModel {
 
     /// The elastic modes of one set (a clamped root has one set: `set` is ignored).
     pub fn modes(&self, set: BeamSet) -> Result<ModalData, String> {
+        if set == BeamSet::Both {
+            return self.both_sets();
+        }
         let asm = self.assemble();
         let nn = asm.y_m.len();
         let (free, rigid) = self.free_dofs(nn, set);
@@ -539,6 +546,27 @@ impl BeamModel {
             lams.push(lam[c]);
         }
         self.write_modes(&asm, set, &shapes, &lams)
+    }
+
+    /// The symmetric and the antisymmetric modes of a mirrored centerline half-wing in
+    /// one modal file (same grids, strips and sensors), sorted by frequency; `modes`
+    /// modes of each set.
+    fn both_sets(&self) -> Result<ModalData, String> {
+        if !(self.root == Root::Centerline && self.mirror) {
+            return Err(
+                "beam_set = \"both\" needs root = \"centerline\" and mirror = true (both wings in one modal file)"
+                    .into(),
+            );
+        }
+        let mut s = self.modes(BeamSet::Symmetric)?;
+        let a = self.modes(BeamSet::Antisymmetric)?;
+        s.modes.extend(a.modes);
+        s.modes
+            .sort_by(|x, y| x.frequency_hz.total_cmp(&y.frequency_hz));
+        s.description = s
+            .description
+            .replace("Symmetric set", "symmetric and antisymmetric sets");
+        Ok(s)
     }
 
     /// Shape [T1..R3] at station y (on the elastic axis) of a full DOF vector.
@@ -627,7 +655,7 @@ impl BeamModel {
         // Reflection y -> -y: translations (x, -y, z), rotations (-x, y, -z) for a
         // symmetric mode, the negative of that for an antisymmetric one.
         let refl: [f64; 6] = match set {
-            BeamSet::Symmetric => [1.0, -1.0, 1.0, -1.0, 1.0, -1.0],
+            BeamSet::Symmetric | BeamSet::Both => [1.0, -1.0, 1.0, -1.0, 1.0, -1.0],
             BeamSet::Antisymmetric => [-1.0, 1.0, -1.0, 1.0, -1.0, 1.0],
         };
         let mut modes = Vec::new();

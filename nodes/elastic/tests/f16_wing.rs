@@ -119,3 +119,18 @@ fn first_antisymmetric_mode_shape_matches_the_reference() {
         "generalized mass (kg)",
     );
 }
+
+#[test]
+fn both_sets_interleave_by_frequency() {
+    // Reference 6.4, missiles on: S 5.24, A 6.40, S 10.38, A 11.00 Hz; each set's modes
+    // keep their names (S1, A1, ...), and the two sets are mass-orthogonal by symmetry, so
+    // one modal file holds the whole aircraft's elastic modes.
+    let d = model().modes(BeamSet::Both).unwrap();
+    let names: Vec<&str> = d.modes.iter().take(4).map(|m| m.name.as_str()).collect();
+    assert_eq!(names, ["S1", "A1", "S2", "A2"]);
+    check("both sets", &freqs(&d, 4), &[5.24, 6.40, 10.38, 11.00]);
+    let mut half = model();
+    half.mirror = false;
+    let e = half.modes(BeamSet::Both).unwrap_err();
+    assert!(e.contains("mirror = true"), "{e}");
+}
