@@ -4,12 +4,9 @@
 //! another CA (gen_certs.sh run again makes a new CA), is refused by the router's
 //! mutual TLS.
 //!
-//! Only the admission is tested, not a whole run over TLS: zenoh 1.10.2's TLS link
-//! reads and writes one rustls stream from two tasks at once (eclipse-zenoh/zenoh
-//! issue 2557, open), and under the lockstep's two-way traffic 8 runs out of 9 failed
-//! here (a process crashed with `memory allocation of 140027476661440 bytes failed`
-//! in `rustls::Error::clone`, or a link dropped mid-run). Until that is fixed, TLS
-//! runs are not supported; see docs/distributed.md for what to do instead.
+//! Whole runs over TLS and access control by certificate common name are in
+//! tests/tls.rs (whole runs need zenoh-link-tls patched for eclipse-zenoh/zenoh issue
+//! 2557; see docs/distributed.md).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 #[path = "support/dist.rs"]
