@@ -176,6 +176,15 @@ pub struct Elastic {
     pub cache_file: Option<PathBuf>,
     /// Number of strips / sensors (for checking the loads' lengths).
     n_strips: usize,
+    /// The strips' plunge and twist per unit q, as matrices (strips x modes), for the
+    /// generalized forces and the apparent mass by matrix products.
+    phi_h: DMatrix<f64>,
+    phi_t: DMatrix<f64>,
+}
+
+/// Rows = strips, columns = modes.
+fn strip_matrix(rows: &[Vec<f64>], n: usize) -> DMatrix<f64> {
+    DMatrix::from_fn(rows.len(), n, |s, i| rows[s][i])
 }
 
 fn resolve(dir: &Path, p: &str) -> PathBuf {
@@ -328,6 +337,8 @@ impl Elastic {
         qd0.resize(n, 0.0);
         Ok(Self {
             n_strips: prep.strip_plunge.len(),
+            phi_h: strip_matrix(&prep.strip_plunge, prep.omega_rad_s.len()),
+            phi_t: strip_matrix(&prep.strip_twist, prep.omega_rad_s.len()),
             prep,
             aerodynamics: p.aerodynamics,
             grid_output: p.grid_output,
@@ -360,6 +371,8 @@ impl Elastic {
         q0.resize(n, 0.0);
         Ok(Self {
             n_strips: prep.strip_plunge.len(),
+            phi_h: strip_matrix(&prep.strip_plunge, prep.omega_rad_s.len()),
+            phi_t: strip_matrix(&prep.strip_twist, prep.omega_rad_s.len()),
             prep,
             aerodynamics,
             grid_output: true,
@@ -426,23 +439,22 @@ impl Elastic {
         // G = Phi^T P (Eq. 26): work of lift on plunge (both up) and moment on twist
         // (both nose up). The apparent-mass part, linear in (h'', theta'') = Phi q'',
         // goes to the left: (M - Phi^T A Phi) q'' = G0 - C q' - K q.
-        let mut m_eff = DMatrix::<f64>::zeros(n, n);
+        let col = |v: &[f64]| DVector::from_column_slice(v);
+        let (ph, pt) = (&self.phi_h, &self.phi_t);
+        let g = ph.tr_mul(&col(&l.lift_n)) + pt.tr_mul(&col(&l.moment_n_m));
+        // Per strip (lift, moment) = A (h'', theta''): Phi^T A Phi by two products.
+        let rows = |a: &[f64], b: &[f64]| {
+            DMatrix::from_fn(ns, n, |s, i| a[s] * ph[(s, i)] + b[s] * pt[(s, i)])
+        };
+        let xh = rows(&l.lift_per_plunge_accel_kg, &l.lift_per_twist_accel_kg_m);
+        let xt = rows(
+            &l.moment_per_plunge_accel_kg_m,
+            &l.moment_per_twist_accel_kg_m2,
+        );
+        let mut m_eff = -(ph.tr_mul(&xh) + pt.tr_mul(&xt));
         for i in 0..n {
-            m_eff[(i, i)] = pr.generalized_mass_kg[i];
-        }
-        for s in 0..ns {
-            let (ph, pt) = (&pr.strip_plunge[s], &pr.strip_twist[s]);
-            for i in 0..n {
-                rhs[i] += ph[i] * l.lift_n[s] + pt[i] * l.moment_n_m[s];
-                for j in 0..n {
-                    m_eff[(i, j)] -= ph[i]
-                        * (l.lift_per_plunge_accel_kg[s] * ph[j]
-                            + l.lift_per_twist_accel_kg_m[s] * pt[j])
-                        + pt[i]
-                            * (l.moment_per_plunge_accel_kg_m[s] * ph[j]
-                                + l.moment_per_twist_accel_kg_m2[s] * pt[j]);
-                }
-            }
+            m_eff[(i, i)] += pr.generalized_mass_kg[i];
+            rhs[i] += g[i];
         }
         let qdd = m_eff.lu().solve(&DVector::from_vec(rhs)).ok_or_else(|| {
             ModuleError::new("the effective mass M - Phi^T A Phi is singular (apparent-mass coefficients cancel the structure's mass)")
