@@ -234,7 +234,19 @@ pub fn eigen(a: &DMatrix<f64>) -> Result<Vec<Eigen>, StabilityError> {
     }
     let mut b = a.clone();
     balance(&mut b);
-    let lambdas = b.clone().complex_eigenvalues();
+    // nalgebra's Schur iteration may not converge (it has no exceptional shifts and
+    // no iteration limit in complex_eigenvalues): the Francis QR with exceptional
+    // shifts first, nalgebra's with a limit as the fallback.
+    let lambdas: Vec<Complex<f64>> = match hqr_eigenvalues(&b) {
+        Some(l) => l,
+        None => nalgebra::linalg::Schur::try_new(b.clone(), f64::EPSILON, 1000 * n)
+            .map(|s| s.complex_eigenvalues().iter().copied().collect())
+            .ok_or_else(|| {
+                StabilityError::Linear(format!(
+                    "the eigenvalues of the {n}x{n} Jacobian did not converge"
+                ))
+            })?,
+    };
     let ac: DMatrix<Complex<f64>> = a.map(|v| Complex::new(v, 0.0));
     let at: DMatrix<Complex<f64>> = ac.transpose();
     let norm_a = a.iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-300);
@@ -359,4 +371,222 @@ fn balance(a: &mut DMatrix<f64>) {
             }
         }
     }
+}
+
+/// Eigenvalues of a real square matrix: reduction to upper Hessenberg form by stabilized
+/// elimination, then the Francis double-shift QR iteration with exceptional shifts
+/// (Numerical Recipes in C, 2nd ed., 11.5-11.6, `elmhes` and `hqr`, 1-based as there).
+/// `None` if an eigenvalue needs more than 60 iterations.
+fn hqr_eigenvalues(m: &DMatrix<f64>) -> Option<Vec<Complex<f64>>> {
+    let n = m.nrows();
+    let mut a = vec![vec![0.0f64; n + 1]; n + 1];
+    for i in 0..n {
+        for j in 0..n {
+            a[i + 1][j + 1] = m[(i, j)];
+        }
+    }
+    // elmhes
+    for mm in 2..n {
+        let mut x = 0.0f64;
+        let mut i = mm;
+        for j in mm..=n {
+            if a[j][mm - 1].abs() > x.abs() {
+                x = a[j][mm - 1];
+                i = j;
+            }
+        }
+        if i != mm {
+            for j in (mm - 1)..=n {
+                let t = a[i][j];
+                a[i][j] = a[mm][j];
+                a[mm][j] = t;
+            }
+            for row in a.iter_mut().skip(1) {
+                row.swap(i, mm);
+            }
+        }
+        if x != 0.0 {
+            for i in (mm + 1)..=n {
+                let mut y = a[i][mm - 1];
+                if y != 0.0 {
+                    y /= x;
+                    a[i][mm - 1] = y;
+                    for j in mm..=n {
+                        a[i][j] -= y * a[mm][j];
+                    }
+                    for j in 1..=n {
+                        a[j][mm] += y * a[j][i];
+                    }
+                }
+            }
+        }
+    }
+    // The multipliers elmhes leaves below the subdiagonal are not part of H.
+    for (i, row) in a.iter_mut().enumerate().skip(3) {
+        for x in row.iter_mut().take(i - 1).skip(1) {
+            *x = 0.0;
+        }
+    }
+    // hqr
+    let mut wr = vec![0.0f64; n + 1];
+    let mut wi = vec![0.0f64; n + 1];
+    let mut anorm = 0.0f64;
+    for i in 1..=n {
+        for j in i.saturating_sub(1).max(1)..=n {
+            anorm += a[i][j].abs();
+        }
+    }
+    let sign = |a: f64, b: f64| if b >= 0.0 { a.abs() } else { -a.abs() };
+    let mut nn = n;
+    let mut t = 0.0f64;
+    let mut its = 0;
+    while nn >= 1 {
+        let mut l = nn;
+        while l >= 2 {
+            let mut s = a[l - 1][l - 1].abs() + a[l][l].abs();
+            if s == 0.0 {
+                s = anorm;
+            }
+            if a[l][l - 1].abs() + s == s {
+                a[l][l - 1] = 0.0;
+                break;
+            }
+            l -= 1;
+        }
+        let mut x = a[nn][nn];
+        if l == nn {
+            wr[nn] = x + t;
+            wi[nn] = 0.0;
+            nn -= 1;
+            its = 0;
+            continue;
+        }
+        let mut y = a[nn - 1][nn - 1];
+        let mut w = a[nn][nn - 1] * a[nn - 1][nn];
+        if l == nn - 1 {
+            let p = 0.5 * (y - x);
+            let q = p * p + w;
+            let mut z = q.abs().sqrt();
+            x += t;
+            if q >= 0.0 {
+                z = p + sign(z, p);
+                wr[nn - 1] = x + z;
+                wr[nn] = x + z;
+                if z != 0.0 {
+                    wr[nn] = x - w / z;
+                }
+                wi[nn - 1] = 0.0;
+                wi[nn] = 0.0;
+            } else {
+                wr[nn - 1] = x + p;
+                wr[nn] = x + p;
+                wi[nn - 1] = -z;
+                wi[nn] = z;
+            }
+            nn -= 2;
+            its = 0;
+            continue;
+        }
+        if its >= 60 {
+            return None;
+        }
+        if its > 0 && its % 10 == 0 {
+            // Exceptional shift.
+            t += x;
+            for (i, row) in a.iter_mut().enumerate().take(nn + 1).skip(1) {
+                row[i] -= x;
+            }
+            let s = a[nn][nn - 1].abs() + a[nn - 1][nn - 2].abs();
+            x = 0.75 * s;
+            y = x;
+            w = -0.4375 * s * s;
+        }
+        its += 1;
+        let mut mm = nn - 2;
+        let (mut p, mut q, mut r);
+        loop {
+            let z = a[mm][mm];
+            let rr = x - z;
+            let ss = y - z;
+            p = (rr * ss - w) / a[mm + 1][mm] + a[mm][mm + 1];
+            q = a[mm + 1][mm + 1] - z - rr - ss;
+            r = a[mm + 2][mm + 1];
+            let s = p.abs() + q.abs() + r.abs();
+            p /= s;
+            q /= s;
+            r /= s;
+            if mm == l {
+                break;
+            }
+            let u = a[mm][mm - 1].abs() * (q.abs() + r.abs());
+            let v = p.abs() * (a[mm - 1][mm - 1].abs() + z.abs() + a[mm + 1][mm + 1].abs());
+            if u + v == v {
+                break;
+            }
+            mm -= 1;
+        }
+        for i in (mm + 2)..=nn {
+            a[i][i - 2] = 0.0;
+            if i != mm + 2 {
+                a[i][i - 3] = 0.0;
+            }
+        }
+        let mut k = mm;
+        while k < nn {
+            if k != mm {
+                p = a[k][k - 1];
+                q = a[k + 1][k - 1];
+                r = 0.0;
+                if k != nn - 1 {
+                    r = a[k + 2][k - 1];
+                }
+                x = p.abs() + q.abs() + r.abs();
+                if x != 0.0 {
+                    p /= x;
+                    q /= x;
+                    r /= x;
+                }
+            }
+            let s = sign((p * p + q * q + r * r).sqrt(), p);
+            if s != 0.0 {
+                if k == mm {
+                    if l != mm {
+                        a[k][k - 1] = -a[k][k - 1];
+                    }
+                } else {
+                    a[k][k - 1] = -s * x;
+                }
+                p += s;
+                x = p / s;
+                y = q / s;
+                let z = r / s;
+                q /= p;
+                r /= p;
+                for j in k..=nn {
+                    p = a[k][j] + q * a[k + 1][j];
+                    if k != nn - 1 {
+                        p += r * a[k + 2][j];
+                        a[k + 2][j] -= p * z;
+                    }
+                    a[k + 1][j] -= p * y;
+                    a[k][j] -= p * x;
+                }
+                let mmin = if nn < k + 3 { nn } else { k + 3 };
+                for row in a.iter_mut().take(mmin + 1).skip(l) {
+                    p = x * row[k] + y * row[k + 1];
+                    if k != nn - 1 {
+                        p += z * row[k + 2];
+                        row[k + 2] -= p * r;
+                    }
+                    row[k + 1] -= p * q;
+                    row[k] -= p;
+                }
+            }
+            k += 1;
+        }
+    }
+    let out: Vec<Complex<f64>> = (1..=n).map(|i| Complex::new(wr[i], wi[i])).collect();
+    out.iter()
+        .all(|c| c.re.is_finite() && c.im.is_finite())
+        .then_some(out)
 }

@@ -255,3 +255,39 @@ fn bad_signals_list_what_there_is() {
     let c = sys.cut("law.body").unwrap();
     assert_eq!(c.signal, "law.body:values[0]");
 }
+
+#[test]
+fn goland_linear_flutter_speed() {
+    // configs/scenarios/goland_flutter.toml linearized (48 states; nalgebra's own Schur
+    // iteration did not converge on this Jacobian): the speed where the torsion branch
+    // crosses zero damping, by bisection, against reference/aeroelastic/goland_wing.toml
+    // [flutter.computed.strip_jones_rho_1p225] U_F = 137.38 m/s, omega_F = 69.355 rad/s
+    // (exact in span); the scenario has 20 strips and 4 beam modes: 0.5 % allowed.
+    let p =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/scenarios/goland_flutter.toml");
+    let all = [elastic::DISCIPLINE, strip::DISCIPLINE];
+    let lin = |v: f64| {
+        let (mut f, text): (ScenarioFile, String) = load_toml(&p).unwrap();
+        apply(&mut f, "aero.params.speed_m_s", v).unwrap();
+        let s = Scenario::from_file(&p, text, f, &all).unwrap();
+        let sys = System::new(&s).unwrap();
+        let l = linearize(&sys, 0.0).unwrap();
+        let e = l.least_damped().unwrap().clone();
+        e
+    };
+    let (mut lo, mut hi) = (120.0, 160.0);
+    assert!(lin(lo).damping_ratio > 0.0 && lin(hi).damping_ratio < 0.0);
+    while hi - lo > 1e-3 {
+        let m = 0.5 * (lo + hi);
+        if lin(m).damping_ratio > 0.0 {
+            lo = m;
+        } else {
+            hi = m;
+        }
+    }
+    let e = lin(0.5 * (lo + hi));
+    let w = e.im;
+    eprintln!("linear flutter {} m/s, {} rad/s", 0.5 * (lo + hi), w);
+    assert!((0.5 * (lo + hi) - 137.38).abs() < 5e-3 * 137.38);
+    assert!((w - 69.355).abs() < 5e-3 * 69.355);
+}
