@@ -179,6 +179,11 @@ impl Recorder {
         let file = File::create(path).map_err(io)?;
         let mut w = WriteOptions::new()
             .compression(Some(Compression::Zstd))
+            // zstd's fastest level, in the writer's own thread: recording is on the run's
+            // critical path, and on a small machine extra compression threads compete with
+            // the nodes for the cores (level 1 costs about 10 % in file size).
+            .compression_level(1)
+            .compression_threads(0)
             .profile("")
             .library(format!("asesim {}", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::new(file))
