@@ -33,7 +33,9 @@ Examples:
   asesim modes configs/beams/goland_wing.toml --out /tmp/goland_modes.toml
   asesim assess recordings/oscillator.mcap --window 2..20   # frequency, damping of each mode
   asesim linearize configs/scenarios/typical_section_flutter.toml
-  asesim sweep configs/scenarios/typical_section_flutter.toml --vary aero.params.speed_m_s=1.8..2.6:5";
+  asesim linearize tests/configs/stability/roll_loop_two_nodes.toml --break body.controls:aileron_rad
+  asesim sweep configs/scenarios/typical_section_flutter.toml --vary aero.params.speed_m_s=1.8..2.6:5
+  asesim sweep configs/scenarios/typical_section_flutter.toml --vary aero.params.speed_m_s=1.8..2.6:3 --distributed";
 
 #[derive(Debug, Parser)]
 #[command(
@@ -115,9 +117,10 @@ enum Cmd {
     /// that carry each, stable or not, time to double or halve (matrix pencil / ERA).
     Assess(assess::AssessArgs),
     /// Linearize the whole coupled scenario by numerical Jacobian: eigenvalues with
-    /// frequency, damping and the states that participate most.
+    /// frequency, damping and the states that participate most; with --break, the
+    /// open-loop response at a signal (crossovers, gain and phase margins, Bode plot).
     Linearize(linearize::LinearizeArgs),
-    /// Sweep a parameter (in parallel, in-process): identified damping at each point,
+    /// Sweep a parameter (in parallel, in-process; or --distributed): identified damping at each point,
     /// the stability boundary by bisection, CSV and a plot with the eigenvalues.
     Sweep(sweep::SweepArgs),
 }

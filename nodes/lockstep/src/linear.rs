@@ -7,6 +7,19 @@
 //! `z` are held at the values given (the sampled parts of a control law frozen at one
 //! sample), so the result is the continuous part of the coupled model.
 //!
+//! A loop can be broken at a wire: [`System::cut`] names one numeric field of one node's
+//! input (`"body.controls:aileron_rad"`, the field's path as [`msgs::flatten_numbers`]
+//! names it), and [`System::derivatives_cut`] evaluates the system with an injected value
+//! in that field (every other field and wire connected) and returns the same field of
+//! the upstream output: the `u -> y` of an open-loop linearization (crate `stability`,
+//! module `openloop`, `asesim linearize --break`). [`System::wires`] lists the inputs.
+//!
+//! ```text
+//! let cut = sys.cut("body.controls:aileron_rad")?;     // error lists inputs / fields
+//! let (_, u0) = sys.derivatives_cut(t, &x, &cut, None)?;        // the closed-loop value
+//! let (dx, y) = sys.derivatives_cut(t, &x, &cut, Some(u0 + h))?; // perturbed, loop open
+//! ```
+//!
 //! ```
 //! use lockstep::linear::System;
 //! use lockstep::{Ctx, Discipline, InputSpec, Inputs, Module, ModuleError, NodeConfig, OutputSpec, Scenario};

@@ -11,9 +11,10 @@
 //! - [`openloop`] breaks a loop at a named signal (`node.input:field`) and gives the
 //!   open-loop frequency response there: crossovers, gain and phase margins, and the
 //!   closed-loop poles beside them;
-//! - [`sweep`] runs a scenario over a range of one parameter in parallel, identifies
-//!   the damping at each point, finds the boundary by bisection and puts the linearized
-//!   eigenvalues beside it; [`plot`] draws it.
+//! - [`sweep`] runs a scenario over a range of one parameter in parallel (in-process,
+//!   or through any [`sweep::PointRunner`], e.g. distributed runs), identifies the
+//!   damping at each point, finds the boundary by bisection and puts the linearized
+//!   eigenvalues beside it; [`plot`] draws it (and the Bode plot of a broken loop).
 //!
 //! ```no_run
 //! # fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -26,6 +27,11 @@
 //! let sys = lockstep::linear::System::new(&s)?;
 //! let lin = stability::linearize::linearize(&sys, 0.0)?;
 //! print!("{}", lin.table(3));
+//!
+//! // The loop broken at a wire: open-loop response, crossovers, margins.
+//! let cut = sys.cut("mass_b.force:force_n")?;
+//! let ol = stability::openloop::open_loop(&sys, 0.0, &cut, &Default::default())?;
+//! println!("GM {:?} dB, PM {:?} deg", ol.gain_margin_db(), ol.phase_margin_deg());
 //! # Ok(()) }
 //! ```
 

@@ -150,13 +150,12 @@ pub fn jacobian(sys: &System, t_s: f64, x0: &[f64]) -> Result<Jacobian, Stabilit
     jacobian_of(x0, x0.len(), &|x| Ok(sys.derivatives(t_s, x)?))
 }
 
+/// A function `R^n -> R^m` that may fail.
+pub type VectorFn<'a> = dyn Fn(&[f64]) -> Result<Vec<f64>, StabilityError> + 'a;
+
 /// The Jacobian of any `f: R^n -> R^m` at `x0` (`m` outputs), with the step choice and
 /// error estimate of [`jacobian`].
-pub fn jacobian_of(
-    x0: &[f64],
-    m: usize,
-    f: &dyn Fn(&[f64]) -> Result<Vec<f64>, StabilityError>,
-) -> Result<Jacobian, StabilityError> {
+pub fn jacobian_of(x0: &[f64], m: usize, f: &VectorFn<'_>) -> Result<Jacobian, StabilityError> {
     let n = x0.len();
     let mut a = DMatrix::zeros(m, n);
     let mut steps = vec![0.0; n];
@@ -377,6 +376,8 @@ fn balance(a: &mut DMatrix<f64>) {
 /// elimination, then the Francis double-shift QR iteration with exceptional shifts
 /// (Numerical Recipes in C, 2nd ed., 11.5-11.6, `elmhes` and `hqr`, 1-based as there).
 /// `None` if an eigenvalue needs more than 60 iterations.
+// Index loops, as in the book, so that the transcription can be checked line by line.
+#[allow(clippy::needless_range_loop)]
 fn hqr_eigenvalues(m: &DMatrix<f64>) -> Option<Vec<Complex<f64>>> {
     let n = m.nrows();
     let mut a = vec![vec![0.0f64; n + 1]; n + 1];

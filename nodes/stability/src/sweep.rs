@@ -4,6 +4,12 @@
 //! stability boundary found by bisection on the identified damping (several points per
 //! round, one per core) and on the linearized one.
 //!
+//! Each point is run by a [`PointRunner`]: in-process by default ([`InProcessRunner`]),
+//! or one the caller gives in [`SweepOptions::runner`] (`asesim sweep --distributed`
+//! runs each point as a distributed run and reads its MCAP); the damping is identified
+//! from the returned [`Series`] by [`identify`] either way, so the two agree to the bit
+//! when the runs do.
+//!
 //! A parameter path is `run.dt_s` / `run.t_end_s` / `run.t0_s`, or
 //! `NODE.params.FIELD[.SUBFIELD...]` (a field the module accepts, even if the scenario
 //! leaves it at its default).
