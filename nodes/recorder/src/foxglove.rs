@@ -369,10 +369,12 @@ impl Deriver {
             .iter()
             .map(|p| p.y_m.abs() + 0.5 * p.width_m)
             .fold(0.0, f64::max);
+        // Whether the wing has a left half (mirrored, or panels of its own there).
+        let both = g.mirror || g.panels.iter().any(|p| p.y_m < 0.0);
         let mut tip_z = [0.0, 0.0];
         for (i, p) in g.panels.iter().enumerate() {
             let (plunge, twist) = deform.get(i).copied().unwrap_or((0.0, 0.0));
-            for (j, &side) in sides.iter().enumerate() {
+            for &side in sides {
                 let sign = if side < 0.0 && g.antisymmetric {
                     -1.0
                 } else {
@@ -388,7 +390,7 @@ impl Deriver {
                     wing_c.clone(),
                 ));
                 if (p.y_m.abs() + 0.5 * p.width_m - semi).abs() < 1e-9 {
-                    tip_z[j] = z;
+                    tip_z[usize::from(side * p.y_m < 0.0)] = z;
                 }
             }
         }
@@ -411,7 +413,6 @@ impl Deriver {
             let ail_chord = g.aileron.chord_fraction * tip.chord_m;
             if ail_len > 0.0 && ail_chord > 0.0 {
                 // A wing drawn panel by panel on both sides has its left aileron too.
-                let both = g.mirror || g.panels.iter().any(|p| p.y_m < 0.0);
                 let sides: &[f64] = if both { &[1.0, -1.0] } else { &[1.0] };
                 for &side in sides {
                     cubes.push(cube(
@@ -464,7 +465,8 @@ impl Deriver {
             ));
         }
         if let (Some(st), Some(tip)) = (&g.tip_store, g.tip_panel()) {
-            for (j, &side) in sides.iter().enumerate() {
+            let n = if both { 2 } else { 1 };
+            for (j, side) in [1.0, -1.0].into_iter().enumerate().take(n) {
                 cylinders.push(cylinder_x(
                     [
                         tip.leading_edge_x_m - 0.5 * tip.chord_m,
