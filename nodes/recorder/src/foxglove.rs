@@ -411,7 +411,10 @@ impl Deriver {
         if let Some(tip) = at {
             let ail_len = y_out - y_in;
             let ail_chord = g.aileron.chord_fraction * tip.chord_m;
-            if ail_len > 0.0 && ail_chord > 0.0 {
+            // Drawn when something moves them (a ControlInputs channel) or a node
+            // configures them; a bare wing has none.
+            let configured = self.controls.is_some() || g.aileron.y_inner_m.is_some();
+            if ail_len > 0.0 && ail_chord > 0.0 && configured {
                 // A wing drawn panel by panel on both sides has its left aileron too.
                 let sides: &[f64] = if both { &[1.0, -1.0] } else { &[1.0] };
                 for &side in sides {

@@ -230,9 +230,9 @@ fn elastic_wing_is_drawn_deformed() {
     let plunge = motion.json["plunge_m"].as_array().unwrap();
     let twist = motion.json["twist_rad"].as_array().unwrap();
     let cubes = sc.json["entities"][0]["cubes"].as_array().unwrap();
-    // A cantilever wing on its own (no rigid body): one panel per strip of the modal
-    // file, not mirrored, then one aileron; no fuselage or tail.
-    assert_eq!(cubes.len(), plunge.len() + 1);
+    // A cantilever wing on its own (no rigid body, no controls): one panel per strip of
+    // the modal file, not mirrored; no aileron, fuselage or tail.
+    assert_eq!(cubes.len(), plunge.len());
     assert_eq!(plunge.len(), 20);
     // The tip panel moves by 10 x its plunge (body z down, plunge up; scale 10) and
     // turns by 10 x its twist about the elastic axis: its chord centre (0.9144 m aft
