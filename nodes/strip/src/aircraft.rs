@@ -387,19 +387,7 @@ impl Wing {
     ) -> Result<Vec<(f64, Motion, Motion, f64)>, ModuleError> {
         let n = self.strips.len();
         if let Some(m) = m {
-            for (name, v) in [
-                ("plunge_m", &m.plunge_m),
-                ("plunge_rate_m_s", &m.plunge_rate_m_s),
-                ("twist_rad", &m.twist_rad),
-                ("twist_rate_rad_s", &m.twist_rate_rad_s),
-            ] {
-                if v.len() != n {
-                    return Err(ModuleError::new(format!(
-                        "input motion.{name} has {} strips, the wing has {n}",
-                        v.len()
-                    )));
-                }
-            }
+            crate::check_motion(m, n, "the wing")?;
         }
         let order = [Control::Aileron, Control::Elevator, Control::Rudder];
         Ok(self

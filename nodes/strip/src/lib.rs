@@ -274,6 +274,24 @@ fn positive(name: &str, v: f64) -> Result<(), ModuleError> {
     }
 }
 
+/// That every field of a strip motion has `n` entries (`who` has `n` strips).
+pub(crate) fn check_motion(m: &StripMotion, n: usize, who: &str) -> Result<(), ModuleError> {
+    for (name, v) in [
+        ("plunge_m", &m.plunge_m),
+        ("plunge_rate_m_s", &m.plunge_rate_m_s),
+        ("twist_rad", &m.twist_rad),
+        ("twist_rate_rad_s", &m.twist_rate_rad_s),
+    ] {
+        if v.len() != n {
+            return Err(ModuleError::new(format!(
+                "input motion.{name} has {} strips, {who} has {n}",
+                v.len()
+            )));
+        }
+    }
+    Ok(())
+}
+
 impl StripAero {
     /// The module; a `modal_file` is resolved against the current folder.
     pub fn new(p: StripParams) -> Result<Self, ModuleError> {
@@ -407,19 +425,7 @@ impl StripAero {
 
     fn motion_of(&self, m: &StripMotion) -> Result<Vec<Motion>, ModuleError> {
         let n = self.sections.len();
-        for (name, v) in [
-            ("plunge_m", &m.plunge_m),
-            ("plunge_rate_m_s", &m.plunge_rate_m_s),
-            ("twist_rad", &m.twist_rad),
-            ("twist_rate_rad_s", &m.twist_rate_rad_s),
-        ] {
-            if v.len() != n {
-                return Err(ModuleError::new(format!(
-                    "input motion.{name} has {} strips, this module has {n}",
-                    v.len()
-                )));
-            }
-        }
+        check_motion(m, n, "this module")?;
         Ok((0..n)
             .map(|i| Motion {
                 h_m: m.plunge_m[i],
