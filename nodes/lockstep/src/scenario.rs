@@ -418,6 +418,29 @@ impl Scenario {
         }
 
         let hops_per_stage = feedthrough_depth(&nodes).map_err(|m| err("node".into(), m))?;
+        if let Some(d) = &run.stop_on_divergence {
+            // The watched channel must be one of the run's outputs (its field is
+            // checked against the first recorded value).
+            let topic = d.channel.split(':').next().unwrap_or_default();
+            let topics: Vec<String> = nodes
+                .iter()
+                .flat_map(|n| {
+                    n.outputs
+                        .iter()
+                        .map(|o| format!("/{}/{}", n.config.name, o.name))
+                })
+                .collect();
+            if !d.channel.contains(':') || !topics.iter().any(|t| t == topic) {
+                return Err(err(
+                    "run.stop_on_divergence.channel".into(),
+                    format!(
+                        "'{}' is not /node/port:field of an output; outputs: {}",
+                        d.channel,
+                        topics.join(", ")
+                    ),
+                ));
+            }
+        }
         Ok(Self {
             path: path.to_owned(),
             text,
