@@ -407,3 +407,52 @@ fn distributed_sweep_identifies_the_same_damping_as_in_process() {
         .collect();
     assert!(left.is_empty(), "{left:?}");
 }
+
+#[test]
+fn linearize_break_on_the_6dof_missiles_off_case() {
+    // The whole 6-DOF F-16 with its full law, cut at the flaperon command into the aero
+    // node. Against reference/f16/fcs_and_modes.md 2.4, loop "sensor + actuator" (no
+    // second-order element, as in f16_missiles_off.toml): -180 deg at 5.84 Hz; the 6-DOF
+    // coupling (Dutch roll, yaw law, I_xz) is outside the single-axis budget, so 2 %.
+    // Closed-loop stability must agree with the sign of the gain margin (both cases have
+    // one slow open-loop pole in the right half-plane, the spiral, far below crossover).
+    let r = asesim(&[
+        "linearize",
+        "configs/scenarios/f16_missiles_off.toml",
+        "--at",
+        "trim",
+        "--break",
+        "aero.controls:aileron_rad",
+    ]);
+    assert!(r.status.success(), "{}", r.stderr);
+    let pc = r
+        .stdout
+        .lines()
+        .find(|l| l.starts_with("phase crossover"))
+        .unwrap();
+    eprintln!("{pc}");
+    assert!((after(pc, "f =") - 5.84).abs() < 0.02 * 5.84, "{pc}");
+    let stable = r.stdout.contains("(stable)");
+    assert_eq!(after(pc, "gain margin") > 0.0, stable, "{}", r.stdout);
+    // With R11' at Mach 0.9 and scale 3.5 (past neutral): negative margin, unstable.
+    let r = asesim(&[
+        "linearize",
+        "configs/scenarios/f16_missiles_off_inertia.toml",
+        "--at",
+        "trim",
+        "--break",
+        "aero.controls:aileron_rad",
+    ]);
+    assert!(r.status.success(), "{}", r.stderr);
+    let gm = r
+        .stdout
+        .lines()
+        .find(|l| l.starts_with("gain margin"))
+        .unwrap();
+    eprintln!("{gm}");
+    assert!(
+        after(gm, "gain margin") < 0.0 && r.stdout.contains("(unstable)"),
+        "{}",
+        r.stdout
+    );
+}
