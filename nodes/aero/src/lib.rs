@@ -10,6 +10,12 @@
 //!   and, with `gust = true`, `gust`; output `thrust` (EngineOutput), which depends on
 //!   the state (and gust) input only: the throttle acts through the power lag.
 //! - `trim_controls`: constant ControlInputs from its parameters (output `controls`).
+//! - `strip`: strip theory of a clamped wing in a wind tunnel (fixed density and
+//!   airspeed; the flutter checks), and `wing`: strip theory of a flying aircraft's
+//!   wings, from the rigid motion, the elastic motion and the control surfaces, with
+//!   generalized forces to the elastic node and the elastic increment of force and moment
+//!   to the rigid body. Both are the `strip` crate's ([`strip::aircraft`]); the
+//!   aerodynamics node owns all aerodynamics, tables and strips alike.
 //!
 //! Data files: mass properties (the `rigid` crate's format), `aero.toml` (reference
 //! geometry, tables, coefficient terms) and `engine.toml`; see `configs/aircraft/f16/`.
