@@ -591,3 +591,63 @@ fn hqr_eigenvalues(m: &DMatrix<f64>) -> Option<Vec<Complex<f64>>> {
         .all(|c| c.re.is_finite() && c.im.is_finite())
         .then_some(out)
 }
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+mod tests {
+    use super::*;
+
+    /// The companion matrix of the monic polynomial with roots `r` (real coefficients).
+    fn companion(roots: &[Complex<f64>]) -> DMatrix<f64> {
+        let mut c = vec![Complex::new(1.0, 0.0)];
+        for r in roots {
+            let mut n = vec![Complex::new(0.0, 0.0); c.len() + 1];
+            for (i, a) in c.iter().enumerate() {
+                n[i] += *a;
+                n[i + 1] -= *a * r;
+            }
+            c = n;
+        }
+        let k = roots.len();
+        DMatrix::from_fn(k, k, |i, j| {
+            if i == 0 {
+                -c[j + 1].re
+            } else if i == j + 1 {
+                1.0
+            } else {
+                0.0
+            }
+        })
+    }
+
+    #[test]
+    fn hqr_finds_known_roots() {
+        // Roots chosen here, matrix built from them: the eigenvalues must come back to
+        // round-off of the polynomial's conditioning (1e-9 relative for these).
+        let roots = [
+            Complex::new(-1.0, 0.0),
+            Complex::new(-2.0, 0.0),
+            Complex::new(-0.5, 10.0),
+            Complex::new(-0.5, -10.0),
+            Complex::new(0.0, 3.0),
+            Complex::new(0.0, -3.0),
+            Complex::new(4.0, 0.0),
+        ];
+        let mut b = companion(&roots);
+        balance(&mut b);
+        let got = hqr_eigenvalues(&b).unwrap();
+        for r in &roots {
+            let d = got
+                .iter()
+                .map(|g| (g - r).norm())
+                .fold(f64::INFINITY, f64::min);
+            assert!(d < 1e-9 * r.norm().max(1.0), "{r}: nearest {d:e}");
+        }
+        // A Jordan block (defective, a double pole at -1): errors of sqrt(eps).
+        let j = DMatrix::from_row_slice(2, 2, &[-1.0, 1.0, 0.0, -1.0]);
+        let got = hqr_eigenvalues(&j).unwrap();
+        assert!(got
+            .iter()
+            .all(|g| (g - Complex::new(-1.0, 0.0)).norm() < 1e-7));
+    }
+}
