@@ -113,6 +113,10 @@ pub fn distributed(l: &Launch) -> Result<Outcome> {
         if let Some(x) = l.realtime {
             c.args(["--realtime", &x.to_string()]);
         }
+        if l.quiet {
+            // The clock prints the run's summary; a quiet caller (a sweep) has its own.
+            c.stdout(std::process::Stdio::null());
+        }
         spawn("clock".into(), c)?;
         let mut c = Command::new(bins.join("asesim-recorder"));
         common(&mut c);
