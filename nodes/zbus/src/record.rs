@@ -160,6 +160,10 @@ fn serve(
         if !started {
             hello.tick(ep)?;
             if hello.complete() && ep.status().phase == NodePhase::Joining {
+                // Logged now, before the coordinator can hear that we are ready: no
+                // step can have been computed yet, so the events go out with step 0
+                // on every run (at Start, some of step 0 may already be recorded).
+                log_joins(rec, scenario);
                 ep.set_status(|s| s.phase = NodePhase::Ready);
                 ep.publish_status_now()?;
             }
@@ -184,7 +188,6 @@ fn serve(
                     Control::Start { .. } => {
                         if !started && hello.complete() {
                             started = true;
-                            log_joins(rec, scenario);
                             ep.set_status(|s| s.phase = NodePhase::Running);
                             ep.publish_status_now()?;
                         }
