@@ -45,6 +45,7 @@ pub struct Status {
     pub compute_ns: u64,
     /// Wall time spent waiting for inputs since the start, ns.
     pub wait_ns: u64,
-    /// Why the node failed, if it did.
+    /// Why the node failed, if it did; or, for a recorder `Done` before the last step,
+    /// why the run was stopped (`[run.stop_on_divergence]`).
     pub error: Option<String>,
 }

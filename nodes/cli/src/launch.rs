@@ -213,6 +213,10 @@ pub fn in_process(l: &Launch) -> Result<Outcome> {
             k = k.saturating_add(chunk);
             ip.run_until(k, &mut rec)?;
             progress.set(k.min(s.last_step));
+            if rec.diverged().is_some() {
+                // [run.stop_on_divergence]: the recorder has stopped; so does the run.
+                return Ok(());
+            }
         }
         ip.run(&mut rec)
     });

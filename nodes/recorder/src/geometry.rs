@@ -279,22 +279,18 @@ impl AircraftGeometry {
             } else if let Some(f) = str_param(n, "beam_file") {
                 let text = read(&f)?;
                 let beam = elastic::BeamModel::parse(&f, &text)?;
-                panels = beam_strips(&beam).iter().map(to_body).collect();
+                // The beam's own strip list (for a mirrored centerline beam the left half's
+                // mirror images follow the right half): the strips the elastic and
+                // aerodynamics nodes use, each drawn as a panel of its own.
+                panels = beam
+                    .strip_list()
+                    .iter()
+                    .filter(|s| s.chord_m.is_finite() && s.leading_edge_x_m.is_finite())
+                    .map(to_body)
+                    .collect();
                 sources.push(f.display().to_string());
-                mirror = has_rigid || beam.root == elastic::Root::Centerline;
-                if beam.mirror && beam.root == elastic::Root::Centerline {
-                    // The beam's strips hold the left half too (mirror images, after
-                    // the right half): draw them as strips of their own.
-                    let left: Vec<Panel> = panels
-                        .iter()
-                        .map(|p| Panel {
-                            y_m: 2.0 * origin[1] - p.y_m,
-                            ..p.clone()
-                        })
-                        .collect();
-                    panels.extend(left);
-                    mirror = false;
-                }
+                mirror = (has_rigid || beam.root == elastic::Root::Centerline)
+                    && !(beam.mirror && beam.root == elastic::Root::Centerline);
                 antisymmetric =
                     n.params.get("beam_set").and_then(|v| v.as_str()) == Some("antisymmetric");
                 let tip = beam
@@ -509,44 +505,4 @@ fn mass_cg_x(f: &Path) -> Result<f64, ConfigError> {
         .and_then(|x| x.as_float())
         .unwrap_or(0.0)
         * scale)
-}
-
-/// The strips a beam file's `[strips]` layout makes (as the elastic node makes them:
-/// equal widths over the range, each with the chord and leading edge of its segment).
-fn beam_strips(beam: &elastic::BeamModel) -> Vec<elastic::Strip> {
-    let Some(lay) = &beam.strips else {
-        return Vec::new();
-    };
-    let lo = beam
-        .segments
-        .iter()
-        .map(|s| s.y_start_m)
-        .fold(f64::INFINITY, f64::min);
-    let hi = beam
-        .segments
-        .iter()
-        .map(|s| s.y_end_m)
-        .fold(f64::NEG_INFINITY, f64::max);
-    let (a, b) = (lay.y_start_m.unwrap_or(lo), lay.y_end_m.unwrap_or(hi));
-    let w = (b - a) / lay.count.max(1) as f64;
-    (0..lay.count)
-        .filter_map(|i| {
-            let yc = a + (i as f64 + 0.5) * w;
-            let seg = beam
-                .segments
-                .iter()
-                .find(|s| s.y_start_m <= yc && yc <= s.y_end_m)?;
-            Some(elastic::Strip {
-                name: format!("S{}", i + 1),
-                span_station_m: yc,
-                width_m: w,
-                chord_m: seg.chord_m?,
-                leading_edge_x_m: seg.leading_edge_x_m?,
-                reference_axis_x_m: beam.elastic_axis_x_m,
-                z_m: 0.0,
-                grid: None,
-                interpolate: None,
-            })
-        })
-        .collect()
 }
