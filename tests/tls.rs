@@ -28,7 +28,7 @@
 //! `rustls::Error::clone`). Measured here with the unpatched build: 0 whole runs out
 //! of 13 attempts (default, lowlatency, qos off, TLS only between two routers, this
 //! test). With the fix (configs/tls/zenoh-link-tls-2557.patch: one std Mutex around
-//! the stream, held only inside each non-blocking poll) 24 out of 24 (15 of them by
+//! the stream, held only inside each non-blocking poll) 29 out of 29 (20 of them by
 //! this test). So the whole-run test is
 //! ignored until the workspace patches zenoh-link-tls; run it with
 //! `cargo test --release -p asesim-tests --test tls -- --ignored`.
