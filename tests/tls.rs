@@ -29,9 +29,8 @@
 //! of 13 attempts (default, lowlatency, qos off, TLS only between two routers, this
 //! test). With the fix (configs/tls/zenoh-link-tls-2557.patch: one std Mutex around
 //! the stream, held only inside each non-blocking poll) 29 out of 29 (20 of them by
-//! this test). So the whole-run test is
-//! ignored until the workspace patches zenoh-link-tls; run it with
-//! `cargo test --release -p asesim-tests --test tls -- --ignored`.
+//! this test). The workspace uses the patched crate (vendor/zenoh-link-tls, through
+//! `[patch.crates-io]` in the root Cargo.toml), so the whole-run test runs.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 #[path = "support/dist.rs"]
@@ -207,7 +206,6 @@ fn acl_by_certificate_common_name() {
 }
 
 #[test]
-#[ignore = "needs zenoh-link-tls patched for eclipse-zenoh/zenoh#2557 (configs/tls/zenoh-link-tls-2557.patch); see docs/distributed.md"]
 fn whole_runs_over_mutual_tls() {
     let d = scratch("tls-runs");
     let port = free_port();
