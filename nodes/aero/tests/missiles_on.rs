@@ -194,3 +194,42 @@ fn flaperon_strips_roll_the_way_the_tables_do() {
     );
     assert!(l_table < 0.0 && l_strip < 0.0, "{l_strip} {l_table}");
 }
+
+#[test]
+fn complete_model_time_domain_agrees_with_the_eigenvalues() {
+    // configs/scenarios/f16_complete.toml (6-DOF, 10 modes of both sets, Jones strips,
+    // full FCS) as shipped: the least-damped oscillatory eigenvalue of the whole
+    // linearized model (the first antisymmetric mode, about 6.3 Hz, zeta 0.012) against
+    // the mode identified from the roll rate after the stick pulse (from 0.6 s): issue 6
+    // item 4, frequency within 0.5 %, damping within 0.005.
+    const ALL6: &[Discipline] = &[
+        rigid::DISCIPLINE,
+        aero::DISCIPLINE,
+        elastic::DISCIPLINE,
+        fcs::DISCIPLINE,
+        signals::DISCIPLINE,
+    ];
+    let s = Scenario::load(&path("f16_complete.toml"), ALL6).unwrap();
+    let lin = stability::linearize::linearize(&System::new(&s).unwrap(), 0.0).unwrap();
+    let e = lin
+        .eigen
+        .iter()
+        .filter(|e| e.is_oscillatory() && e.freq_hz < 20.0)
+        .min_by(|a, b| a.damping_ratio.total_cmp(&b.damping_ratio))
+        .unwrap();
+    let p = roll_rate(&s);
+    let modes = ident::identify(&p[600..], s.file.run.dt_s, &ident::Options::default()).unwrap();
+    let m = ident::closest_mode(&modes, e.freq_hz, 0.001).unwrap();
+    println!(
+        "complete model: linear {:.4} Hz zeta {:.4}; identified {:.4} Hz zeta {:.4}",
+        e.freq_hz, e.damping_ratio, m.freq_hz, m.damping_ratio
+    );
+    assert!(
+        ((m.freq_hz - e.freq_hz) / e.freq_hz).abs() < 0.005,
+        "{m:?} vs {e:?}"
+    );
+    assert!(
+        (m.damping_ratio - e.damping_ratio).abs() < 0.005,
+        "{m:?} vs {e:?}"
+    );
+}
