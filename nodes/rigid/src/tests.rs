@@ -229,3 +229,81 @@ fn load_factors_at_locations_follow_rigid_kinematics() {
     assert!((a.n_z_at[1] - q * q * l / g0).abs() < 1e-12);
     assert!((a.omega_dot_body_rad_s2[1] - qd).abs() < 1e-12);
 }
+
+#[test]
+fn an_increment_adds_to_the_aerodynamic_loads() {
+    // Newton-Euler about the c.g.: with an `increment` input the body accelerates under
+    // the sum of the two loads: q' = (M_aero + M_inc) / I_yy, n_z = -(F_aero + F_inc)_z /
+    // (m g0) (exact, to round-off); and the roll-only module: p' = (L_aero + L_inc) / I_xx.
+    let mp = MassProperties::new(
+        100.0,
+        [[10.0, 0.0, 0.0], [0.0, 20.0, 0.0], [0.0, 0.0, 25.0]],
+        [0.0, 0.0, 0.0],
+    )
+    .unwrap();
+    let init = FlightState {
+        h_m: 100.0,
+        ..Default::default()
+    };
+    let mut m = RigidModule::new(
+        &mp,
+        Gravity::Constant { g_m_s2: 0.0 },
+        None,
+        &init,
+        false,
+        &[],
+    )
+    .unwrap();
+    m.increment = true;
+    let loads = |f_z: f64, m_y: f64| AeroLoads {
+        force_body_n: [0.0, 0.0, f_z],
+        moment_body_n_m: [3.0, m_y, 0.0],
+        force_per_alpha_dot_n_s: [0.0; 3],
+        moment_per_alpha_dot_n_m_s: [0.0; 3],
+        wind_body_m_s: [0.0; 3],
+        airspeed_m_s: 0.0,
+        alpha_air_rad: 0.0,
+        beta_air_rad: 0.0,
+        mach: 0.0,
+        qbar_pa: 0.0,
+    };
+    let specs = m.inputs();
+    assert_eq!(specs.len(), 2);
+    let vals = [
+        Some(Payload::from(loads(-500.0, 40.0))),
+        Some(Payload::from(loads(-300.0, -10.0))),
+    ];
+    let u = Inputs::new(&specs, &vals);
+    let ctx = Ctx {
+        step: 0,
+        stage: 1,
+        t_s: 0.0,
+        dt_s: 0.01,
+    };
+    let Payload::BodyAccelerations(a) = m.output(1, &ctx, &m.initial_state(), &[], &u).unwrap()
+    else {
+        panic!("wrong payload")
+    };
+    assert!((a.omega_dot_body_rad_s2[1] - 30.0 / 20.0).abs() < 1e-12);
+    assert!((a.n_z - 800.0 / (100.0 * G_STANDARD_M_S2)).abs() < 1e-12);
+
+    let dir = std::env::temp_dir().join(format!("asesim-roll-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(
+        dir.join("mass.toml"),
+        "units = \"si\"\nmass = 100.0\ncg = [0.0, 0.0, 0.0]\n[inertia]\nixx = 10.0\niyy = 20.0\nizz = 25.0\n",
+    )
+    .unwrap();
+    let p: roll::RollParams = toml::from_str(
+        "mass_file = \"mass.toml\"\nadded_roll_inertia_kg_m2 = 5.0\nincrement = true\nv_m_s = 100.0\nh_m = 1000.0\n",
+    )
+    .unwrap();
+    let r = roll::RollModule::from_params(p, &dir).unwrap();
+    let specs = r.inputs();
+    let u = Inputs::new(&specs, &vals);
+    let mut dx = [0.0; 2];
+    r.derivatives(&ctx, &[0.0, 0.5], &[], &u, &mut dx).unwrap();
+    assert_eq!(dx[0], 0.5);
+    assert!((dx[1] - 6.0 / 15.0).abs() < 1e-15);
+    let _ = std::fs::remove_dir_all(&dir);
+}
