@@ -183,6 +183,20 @@ struct WingStrip {
     store: bool,
 }
 
+/// What one strip sees at a stage.
+#[derive(Debug, Clone, Copy)]
+struct StripInput {
+    /// Local airspeed, m/s.
+    u_m_s: f64,
+    /// The rigid body's motion and the controls, as strip motion.
+    rigid: Motion,
+    elastic: Motion,
+    /// Quarter-chord moment coefficient of the flaps (per unit dynamic pressure and c^2).
+    flap_cm: f64,
+    /// The flaps' effective angle of attack (included in `rigid.theta_rad`), rad.
+    flap_alpha_rad: f64,
+}
+
 /// The `wing` module.
 #[derive(Debug, Clone)]
 pub struct Wing {
@@ -378,13 +392,13 @@ impl Wing {
         }
     }
 
-    /// Per strip: (local airspeed, rigid+control motion, elastic motion, control cm).
+    /// What each strip sees: local airspeed, rigid and control motion, elastic motion.
     fn motions(
         &self,
         s: &RigidBodyState,
         c: &ControlInputs,
         m: Option<&StripMotion>,
-    ) -> Result<Vec<(f64, Motion, Motion, f64)>, ModuleError> {
+    ) -> Result<Vec<StripInput>, ModuleError> {
         let n = self.strips.len();
         if let Some(m) = m {
             crate::check_motion(m, n, "the wing")?;
@@ -420,7 +434,13 @@ impl Wing {
                         theta_rate_rad_s: m.twist_rate_rad_s[i],
                     })
                     .unwrap_or_default();
-                (u.max(0.0), rigid, el, cm)
+                StripInput {
+                    u_m_s: u.max(0.0),
+                    rigid,
+                    elastic: el,
+                    flap_cm: cm,
+                    flap_alpha_rad: flap,
+                }
             })
             .collect())
     }
@@ -476,7 +496,8 @@ impl Wing {
         };
         let mut force = [0.0; 3];
         let mut moment = [0.0; 3];
-        for (i, (w, (ui, rigid, el, cm))) in self.strips.iter().zip(&ms).enumerate() {
+        for (i, (w, m)) in self.strips.iter().zip(&ms).enumerate() {
+            let (ui, rigid, el, cm) = (&m.u_m_s, &m.rigid, &m.elastic, &m.flap_cm);
             let total = add(rigid, el);
             let zt = &x[nl * i..nl * (i + 1)];
             let l = theory::loads(self.model, &w.section, rho, *ui, &total, zt);
@@ -500,7 +521,12 @@ impl Wing {
                     st.normal_force_slope_per_rad,
                     st.reference_area_m2,
                     st.arm_ahead_m,
-                    &total,
+                    // The store's own angle of attack: the flaps' effective angle is the
+                    // wing section's, not the store's.
+                    &Motion {
+                        theta_rad: total.theta_rad - m.flap_alpha_rad,
+                        ..total
+                    },
                 );
                 lift += nf;
                 mom += nm;
@@ -608,8 +634,18 @@ impl Module for Wing {
         }
         let (s, c, m) = self.inputs_of(u)?;
         let n = self.strips.len();
-        for (i, (w, (ui, rigid, el, _))) in
-            self.strips.iter().zip(self.motions(s, c, m)?).enumerate()
+        for (
+            i,
+            (
+                w,
+                StripInput {
+                    u_m_s: ui,
+                    rigid,
+                    elastic: el,
+                    ..
+                },
+            ),
+        ) in self.strips.iter().zip(self.motions(s, c, m)?).enumerate()
         {
             let total = add(&rigid, &el);
             let r = nl * i..nl * (i + 1);

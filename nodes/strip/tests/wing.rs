@@ -166,3 +166,26 @@ fn a_steady_model_or_a_bad_surface_is_refused() {
     )
     .is_err());
 }
+
+#[test]
+fn a_flap_under_the_store_does_not_change_the_stores_normal_force() {
+    // The store's angle of attack is the body's, not the flapped section's: a surface
+    // spanning the tip strip changes the strip's lift by thin-airfoil theory, while the
+    // store's N = q S CN_alpha alpha stays (quasi-steady, exact).
+    let store = "[tip_store]\ny_m = 4.788\nnormal_force_slope_per_rad = 10.0\nreference_area_m2 = 0.0127\narm_ahead_m = 0.7\n";
+    let flap = "[[surface]]\nname = \"tip flap\"\ncontrol = \"aileron\"\ny_inner_m = 4.3\ny_outer_m = 4.572\nhinge_chord_fraction = 0.75\n";
+    let base = "model = \"quasi_steady\"\nelastic = false\nincrement = \"total\"\n";
+    let with_store = wing(&format!("{base}{flap}{store}"));
+    let no_store = wing(&format!("{base}{flap}"));
+    let s = state(200.0, 0.0);
+    let lift = |w: &Wing, da: f64| w.evaluate(&s, &controls(da), None, &[]).unwrap().0.lift_n;
+    let tip = 15; // the right tip strip (16 per side)
+    for da in [0.0, 0.1] {
+        let store_n = lift(&with_store, da)[tip] - lift(&no_store, da)[tip];
+        assert!(
+            store_n.abs() < 1e-9,
+            "da = {da}: store normal force {store_n} N at alpha 0"
+        );
+    }
+    assert!((lift(&no_store, 0.1)[tip] - lift(&no_store, 0.0)[tip]).abs() > 1.0);
+}
