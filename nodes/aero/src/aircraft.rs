@@ -61,14 +61,20 @@ impl Aircraft {
 
     /// Loads `mass.toml`, `aero.toml` and (if present) `engine.toml` from `dir`.
     pub fn load_dir(dir: &Path, options: ModelOptions) -> Result<Self, ConfigError> {
+        Self::load_dir_with_mass(dir, None, options)
+    }
+
+    /// As [`Aircraft::load_dir`], with another mass file instead of the folder's
+    /// `mass.toml` if `mass` is given (e.g. the aircraft with its stores).
+    pub fn load_dir_with_mass(
+        dir: &Path,
+        mass: Option<&Path>,
+        options: ModelOptions,
+    ) -> Result<Self, ConfigError> {
         let e = dir.join("engine.toml");
         let e = e.exists().then_some(e);
-        Self::load(
-            &dir.join("mass.toml"),
-            &dir.join("aero.toml"),
-            e.as_deref(),
-            options,
-        )
+        let m = mass.map_or_else(|| dir.join("mass.toml"), Path::to_path_buf);
+        Self::load(&m, &dir.join("aero.toml"), e.as_deref(), options)
     }
 
     /// Moves the c.g. (datum, body axes, m); the inertia is kept (as the book does).

@@ -479,15 +479,8 @@ pub fn trim_request(
         atmosphere: req.atmosphere,
         gravity: req.gravity,
     };
-    let dir = base.join(&req.aircraft);
-    let mut ac = match &req.mass_file {
-        None => Aircraft::load_dir(&dir, options)?,
-        Some(m) => {
-            let e = dir.join("engine.toml");
-            let e = e.exists().then_some(e);
-            Aircraft::load(&base.join(m), &dir.join("aero.toml"), e.as_deref(), options)?
-        }
-    };
+    let mass = req.mass_file.as_ref().map(|m| base.join(m));
+    let mut ac = Aircraft::load_dir_with_mass(&base.join(&req.aircraft), mass.as_deref(), options)?;
     if let Some(cg) = req.cg_m {
         ac.set_cg(cg);
     }

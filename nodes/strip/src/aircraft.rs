@@ -61,6 +61,7 @@
 //! ```
 
 use crate::theory::{self, AeroModel, Motion, Section};
+use crate::{positive, two_pi};
 use atmos::Atmosphere;
 use lockstep::scenario::params;
 use lockstep::{Ctx, InputSpec, Inputs, Module, ModuleError, NodeConfig, OutputSpec};
@@ -71,9 +72,6 @@ use serde::Deserialize;
 use std::f64::consts::PI;
 use std::path::Path;
 
-fn two_pi() -> f64 {
-    2.0 * PI
-}
 fn yes() -> bool {
     true
 }
@@ -215,16 +213,6 @@ fn finite(name: &str, v: f64) -> Result<(), ModuleError> {
     } else {
         Err(ModuleError::new(format!(
             "params.{name} must be finite, got {v}"
-        )))
-    }
-}
-
-fn positive(name: &str, v: f64) -> Result<(), ModuleError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(ModuleError::new(format!(
-            "params.{name} must be finite and > 0, got {v}"
         )))
     }
 }
@@ -634,20 +622,9 @@ impl Module for Wing {
         }
         let (s, c, m) = self.inputs_of(u)?;
         let n = self.strips.len();
-        for (
-            i,
-            (
-                w,
-                StripInput {
-                    u_m_s: ui,
-                    rigid,
-                    elastic: el,
-                    ..
-                },
-            ),
-        ) in self.strips.iter().zip(self.motions(s, c, m)?).enumerate()
-        {
-            let total = add(&rigid, &el);
+        for (i, (w, si)) in self.strips.iter().zip(self.motions(s, c, m)?).enumerate() {
+            let (ui, el) = (si.u_m_s, &si.elastic);
+            let total = add(&si.rigid, el);
             let r = nl * i..nl * (i + 1);
             theory::lag_rates(
                 self.model,
@@ -659,7 +636,7 @@ impl Module for Wing {
             );
             if self.lag_sets() == 2 {
                 let r = nl * (n + i)..nl * (n + i + 1);
-                theory::lag_rates(self.model, &w.section, ui, &el, &x[r.clone()], &mut dx[r]);
+                theory::lag_rates(self.model, &w.section, ui, el, &x[r.clone()], &mut dx[r]);
             }
         }
         Ok(())

@@ -121,7 +121,7 @@ pub fn build_strip(node: &NodeConfig, dir: &Path) -> Result<Box<dyn Module>, Mod
     Ok(Box::new(StripAero::with_dir(params(node)?, dir)?))
 }
 
-fn two_pi() -> f64 {
+pub(crate) fn two_pi() -> f64 {
     2.0 * PI
 }
 
@@ -264,7 +264,7 @@ pub struct StripAero {
     store: Option<TipStore>,
 }
 
-fn positive(name: &str, v: f64) -> Result<(), ModuleError> {
+pub(crate) fn positive(name: &str, v: f64) -> Result<(), ModuleError> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
