@@ -3,7 +3,7 @@
 # recorder as separate processes over zenoh on loopback (or all in one process with
 # --in-process), and prints a summary.
 #
-#   ./launch.sh [SCENARIO.toml] [--out FILE.mcap] [--realtime X] [--in-process] [--run-id ID] [--foxglove] [--assess CHANNEL]...
+#   ./launch.sh [SCENARIO.toml] [--out FILE.mcap | --out-dir DIR] [--realtime X] [--in-process] [--run-id ID] [--foxglove] [--assess CHANNEL]...
 #
 # With no SCENARIO it runs the project's default scenario, the paper's missiles-on check
 # case (configs/scenarios/f16_missiles_on.toml), and prints the stability assessment of
@@ -18,10 +18,11 @@ scenario=""
 args=()
 assess=()
 out=""
+out_dir="$root/recordings"
 while [ $# -gt 0 ]; do
   case "$1" in
     -h|--help)
-      sed -n '2,9p' "$0" | sed 's/^# \{0,1\}//'
+      sed -n '2,/^set /p' "$0" | sed '$d' | sed 's/^# \{0,1\}//'
       exit 0 ;;
     --assess)
       [ $# -ge 2 ] || { echo "launch.sh: $1 needs a value" >&2; exit 2; }
@@ -29,7 +30,10 @@ while [ $# -gt 0 ]; do
     --out)
       [ $# -ge 2 ] || { echo "launch.sh: $1 needs a value" >&2; exit 2; }
       out="$2"; args+=("$1" "$2"); shift 2 ;;
-    --realtime|--run-id|--out-dir|--hang-timeout-s)
+    --out-dir)
+      [ $# -ge 2 ] || { echo "launch.sh: $1 needs a value" >&2; exit 2; }
+      out_dir="$2"; shift 2 ;;
+    --realtime|--run-id|--hang-timeout-s)
       [ $# -ge 2 ] || { echo "launch.sh: $1 needs a value" >&2; exit 2; }
       args+=("$1" "$2"); shift 2 ;;
     --in-process|--foxglove)
@@ -43,18 +47,15 @@ while [ $# -gt 0 ]; do
 done
 if [ -z "$scenario" ]; then
   scenario="$default"
-  # The check case's answer: frequency and damping of the roll loop, after the command
-  # step's fast transients (0.5 s).
+  # The check case's answer: frequency and damping of the modes in the roll rate, after
+  # the command step's fast transients (0.5 s).
   [ ${#assess[@]} -gt 0 ] || assess=(--channel /rigid/state:p_rad_s --window 0.5..3)
 fi
 if [ ${#assess[@]} -gt 0 ] && [ -z "$out" ]; then
-  out="$root/recordings/$(basename "$scenario" .toml).mcap"
+  out="$out_dir/$(basename "$scenario" .toml).mcap"
   args+=(--out "$out")
 fi
-case " ${args[*]:-} " in
-  *" --out-dir "*) ;;
-  *) args+=(--out-dir "$root/recordings") ;;
-esac
+args+=(--out-dir "$out_dir")
 
 # cargo decides whether anything needs rebuilding; quiet when nothing does.
 (cd "$root" && cargo build --release --workspace --bins --quiet)
