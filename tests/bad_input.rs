@@ -63,6 +63,7 @@ fn a_foreign_schema_version_stops_the_run_naming_both_versions() {
         Topic::Data {
             node: "mass_a",
             port: "state",
+            stage: 1,
         },
     );
     // Repeated: the stranger's routes to the subscribers take a moment to form.

@@ -253,6 +253,7 @@ fn whole_runs_over_mutual_tls() {
                 Topic::Data {
                     node: "mass_a",
                     port: "state",
+                    stage: 1,
                 },
             );
             for _ in 0..20 {

@@ -49,3 +49,29 @@ pub struct Status {
     /// why the run was stopped (`[run.stop_on_divergence]`).
     pub error: Option<String>,
 }
+
+/// Where a participant's time went, sent once on its [`crate::Topic::Status`] key when
+/// it is done (after its last `Done` heartbeat, before the run ends), so that the
+/// coordinator's summary and `asesim bench` can show the compute / messaging / waiting
+/// split per node and count deliveries. Optional for a node in another language: the
+/// coordinator only prints what it gets.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct HopFigures {
+    pub node: String,
+    /// Data messages zenoh delivered to this process and this participant used.
+    pub deliveries: u64,
+    /// Data messages delivered that it did not use (a stage it does not read).
+    pub unused_deliveries: u64,
+    /// Data messages it published.
+    pub publications: u64,
+    /// Wall time from the start of the run to its last step, ns.
+    pub running_ns: u64,
+    /// Time spent computing (the module's outputs and derivatives, encoding), ns.
+    pub compute_ns: u64,
+    /// Time spent handing messages to zenoh (`put`), ns.
+    pub publish_ns: u64,
+    /// Sum over the delivered messages that carried a send time (a `--hop-timing`
+    /// run) of their transit, publication to delivery, ns; and how many did.
+    pub transit_ns: u64,
+    pub timed_deliveries: u64,
+}

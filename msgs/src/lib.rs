@@ -45,8 +45,8 @@ mod oscillator;
 mod topics;
 
 pub use aircraft::{ControlInputs, Gust, PilotCommands, StripLoads, StripMotion};
-pub use codec::{decode, encode, CodecError};
-pub use control::{Control, NodePhase, Status};
+pub use codec::{decode, decode_stamped, encode, encode_into, CodecError, Stamped};
+pub use control::{Control, HopFigures, NodePhase, Status};
 pub use elastic::{ElasticAcceleration, ElasticMotion};
 pub use fcs::FcsSignals;
 pub use flight::{AeroLoads, BodyAccelerations, EngineOutput, RigidBodyState};
@@ -187,6 +187,7 @@ payloads! {
     EngineOutput,
     FcsSignals,
     ElasticAcceleration,
+    HopFigures,
 }
 
 /// Appends every number in the JSON form of a payload to `out`, named by its path

@@ -1,23 +1,46 @@
 //! The one place topic keys are built. Keys are `asesim/{run}/...`:
 //!
-//! | topic                    | key                                   |
-//! |--------------------------|---------------------------------------|
-//! | a node's output port     | `asesim/{run}/data/{node}/{port}`     |
-//! | a node's hello           | `asesim/{run}/data/{node}/_hello`     |
-//! | every output of a node   | `asesim/{run}/data/{node}/*`          |
-//! | every output of the run  | `asesim/{run}/data/**`                |
+//! | topic                          | key                                       |
+//! |--------------------------------|-------------------------------------------|
+//! | a node's output port, a stage  | `asesim/{run}/data/{node}/{port}/{stage}` |
+//! | a port, every stage            | `asesim/{run}/data/{node}/{port}/*`       |
+//! | a node's hello                 | `asesim/{run}/data/{node}/_hello`         |
+//! | every hello                    | `asesim/{run}/data/*/_hello`              |
+//! | every output of a node         | `asesim/{run}/data/{node}/**`             |
+//! | every output of one stage      | `asesim/{run}/data/*/*/{stage}`           |
+//! | every output of the run        | `asesim/{run}/data/**`                    |
 //! | coordinator commands     | `asesim/{run}/ctl`                    |
 //! | a node's heartbeat       | `asesim/{run}/status/{node}`          |
 //! | every heartbeat          | `asesim/{run}/status/*`               |
 //! | a node's liveliness token| `asesim/{run}/alive/{node}`           |
 //! | every liveliness token   | `asesim/{run}/alive/*`                |
+//!
+//! The RK4 stage (1..=4) is the last chunk of a data key so that a reader takes only
+//! the stages it uses: the recorder subscribes to stage 1 alone (the step boundaries it
+//! records) and zenoh does not deliver it stages 2-4 at all.
 
 /// A topic of a run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Topic<'a> {
-    Data { node: &'a str, port: &'a str },
-    Hello { node: &'a str },
-    NodeData { node: &'a str },
+    Data {
+        node: &'a str,
+        port: &'a str,
+        stage: u8,
+    },
+    PortData {
+        node: &'a str,
+        port: &'a str,
+    },
+    Hello {
+        node: &'a str,
+    },
+    AllHellos,
+    NodeData {
+        node: &'a str,
+    },
+    StageData {
+        stage: u8,
+    },
     AllData,
     Control,
     Status { node: &'a str },
@@ -30,13 +53,16 @@ pub enum Topic<'a> {
 ///
 /// ```
 /// use msgs::{key, Topic};
-/// assert_eq!(key("r1", Topic::Data { node: "mass_a", port: "state" }), "asesim/r1/data/mass_a/state");
+/// assert_eq!(key("r1", Topic::Data { node: "mass_a", port: "state", stage: 2 }), "asesim/r1/data/mass_a/state/2");
 /// ```
 pub fn key(run: &str, topic: Topic<'_>) -> String {
     match topic {
-        Topic::Data { node, port } => format!("asesim/{run}/data/{node}/{port}"),
+        Topic::Data { node, port, stage } => format!("asesim/{run}/data/{node}/{port}/{stage}"),
+        Topic::PortData { node, port } => format!("asesim/{run}/data/{node}/{port}/*"),
         Topic::Hello { node } => format!("asesim/{run}/data/{node}/_hello"),
-        Topic::NodeData { node } => format!("asesim/{run}/data/{node}/*"),
+        Topic::AllHellos => format!("asesim/{run}/data/*/_hello"),
+        Topic::NodeData { node } => format!("asesim/{run}/data/{node}/**"),
+        Topic::StageData { stage } => format!("asesim/{run}/data/*/*/{stage}"),
         Topic::AllData => format!("asesim/{run}/data/**"),
         Topic::Control => format!("asesim/{run}/ctl"),
         Topic::Status { node } => format!("asesim/{run}/status/{node}"),

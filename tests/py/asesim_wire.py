@@ -157,12 +157,14 @@ def decode(b):
     return run_id, step, stage, variant, fields
 
 
-def key(run, kind, node=None, port=None):
-    """msgs::key: the zenoh key of a topic of run `run`."""
+def key(run, kind, node=None, port=None, stage=None):
+    """msgs::key: the zenoh key of a topic of run `run`. A data key ends in the RK4
+    stage (1..=4) of the message it carries."""
     return {
-        "data": f"asesim/{run}/data/{node}/{port}",
+        "data": f"asesim/{run}/data/{node}/{port}/{stage}",
+        "port_data": f"asesim/{run}/data/{node}/{port}/*",
         "hello": f"asesim/{run}/data/{node}/_hello",
-        "node_data": f"asesim/{run}/data/{node}/*",
+        "node_data": f"asesim/{run}/data/{node}/**",
         "control": f"asesim/{run}/ctl",
         "status": f"asesim/{run}/status/{node}",
         "alive": f"asesim/{run}/alive/{node}",

@@ -80,7 +80,8 @@ class Node:
             self.session.liveliness().declare_subscriber(w.key(self.run, "alive", COORDINATOR), lambda s: self.events.put(("alive", s.kind == zenoh.SampleKind.PUT)), history=True)
         )
         pub = dict(congestion_control=zenoh.CongestionControl.BLOCK, express=True)
-        self.out = {p: self.session.declare_publisher(w.key(self.run, "data", self.name, p), **pub) for p in ("force_on_a", "force_on_b")}
+        # One publisher per port and stage: the stage is the last chunk of a data key.
+        self.out = {(p, g): self.session.declare_publisher(w.key(self.run, "data", self.name, p, g), **pub) for p in ("force_on_a", "force_on_b") for g in (1, 2, 3, 4)}
         self.hello = self.session.declare_publisher(w.key(self.run, "hello", self.name), **pub)
         self.status_pub = self.session.declare_publisher(w.key(self.run, "status", self.name), **pub)
         self.keep.append(self.session.liveliness().declare_token(w.key(self.run, "alive", self.name)))
@@ -89,7 +90,12 @@ class Node:
 
     def on_data(self, s):
         k = str(s.key_expr)
-        node, port = k.split("/")[-2:]
+        # asesim/{run}/data/{node}/{port}/{stage}, or .../{node}/_hello
+        parts = k.split("/")
+        if parts[-1] == "_hello":
+            node, port = parts[-2:]
+        else:
+            node, port = parts[-3:-1]
         self.events.put(("data", node, port, s.payload.to_bytes()))
 
     def status_bytes(self):
@@ -194,8 +200,8 @@ class Node:
                 (xa, va), (xb, vb) = u["a"], u["b"]
                 # oscillator::Coupling::output, operation for operation.
                 f_on_a = self.k * (xb - xa) + self.c * (vb - va)
-                self.out["force_on_a"].put(w.envelope(self.run, step, stage, w.FORCE_1D, w.force_1d(f_on_a)))
-                self.out["force_on_b"].put(w.envelope(self.run, step, stage, w.FORCE_1D, w.force_1d(-f_on_a)))
+                self.out[("force_on_a", stage)].put(w.envelope(self.run, step, stage, w.FORCE_1D, w.force_1d(f_on_a)))
+                self.out[("force_on_b", stage)].put(w.envelope(self.run, step, stage, w.FORCE_1D, w.force_1d(-f_on_a)))
                 if step == last_step:
                     finished = True
                     self.set(phase=w.DONE, step=step, stage=stage)

@@ -26,7 +26,7 @@ conf.insert_json5("mode", '"client"')
 conf.insert_json5("connect/endpoints", json.dumps([a.connect]))
 conf.insert_json5("scouting/multicast/enabled", "false")
 s = zenoh.open(conf)
-k = w.key(a.run, "data", "mass_a", "state")
+k = w.key(a.run, "data", "mass_a", "state", 1)
 msg = w.envelope(a.run, 1_000_000, 1, w.MASS_STATE, w.mass_state(9.0, 9.0), version=w.SCHEMA_VERSION + 1)
 for _ in range(a.count):
     s.put(k, msg)

@@ -80,6 +80,9 @@ pub struct Participant {
     /// Emptied input buffers (all `None`), reused for early inputs instead of allocating.
     spare: Vec<Vec<Option<Payload>>>,
     granted: u64,
+    /// A second bound on the steps that may begin, set by the runner that hosts the
+    /// participant (co-located participants stay within a step of each other).
+    cap: u64,
     finished: bool,
 }
 
@@ -150,6 +153,7 @@ impl Participant {
             early: BTreeMap::new(),
             spare: Vec::new(),
             granted: last_step,
+            cap: u64::MAX,
             finished: false,
         };
         p.check_finite(0)?;
@@ -186,6 +190,12 @@ impl Participant {
     /// Allows steps up to `up_to_step` to begin (real-time pacing).
     pub fn grant(&mut self, up_to_step: u64) {
         self.granted = up_to_step.min(self.last_step);
+    }
+
+    /// Allows steps up to `up_to_step` to begin as far as the runner is concerned;
+    /// a step begins when both the grant and this cap allow it.
+    pub fn cap(&mut self, up_to_step: u64) {
+        self.cap = up_to_step;
     }
 
     /// Input ports that the current stage still waits for.
@@ -285,7 +295,7 @@ impl Participant {
             if self.finished {
                 return Ok(Progress::Finished);
             }
-            if self.stage == 1 && self.step > self.granted {
+            if self.stage == 1 && (self.step > self.granted || self.step > self.cap) {
                 return Ok(Progress::Blocked);
             }
             let ctx = self.ctx();

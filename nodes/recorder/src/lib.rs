@@ -223,7 +223,7 @@ impl Recorder {
                     "zenoh_key".to_owned(),
                     msgs::key(
                         &run_id,
-                        msgs::Topic::Data {
+                        msgs::Topic::PortData {
                             node: &n.config.name,
                             port: &o.name,
                         },

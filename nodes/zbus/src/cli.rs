@@ -2,7 +2,7 @@
 //! binary is a thin main: `std::process::ExitCode::from(zbus::cli::node_main(...))`.
 
 use crate::session::ZenohArgs;
-use crate::{run_coordinator, run_node, run_recorder, CoordinatorOptions};
+use crate::{run_coordinator, run_recorder, CoordinatorOptions};
 use anyhow::{bail, Context, Result};
 use clap::Parser;
 use lockstep::{Discipline, Scenario};
@@ -35,39 +35,51 @@ impl RunArgs {
 }
 
 #[derive(Debug, Parser)]
-#[command(about = "Runs one node of an asesim scenario over zenoh.", version)]
+#[command(
+    about = "Runs one node of an asesim scenario over zenoh, or several co-located in one process.",
+    version
+)]
 struct NodeCli {
-    /// The node of the scenario to run.
+    /// The node of the scenario to run. Repeat it (or give a comma-separated list) to
+    /// co-locate several nodes in this process: they exchange in memory, and zenoh
+    /// carries only what crosses to other processes. The result is the same bits.
+    #[arg(long, value_delimiter = ',', required = true)]
+    node: Vec<String>,
+    /// Attach the send time to every data message, to measure each hop's transit
+    /// (`asesim bench` uses it; the processes' clocks must agree: one host).
     #[arg(long)]
-    node: String,
+    hop_timing: bool,
     #[command(flatten)]
     run: RunArgs,
 }
 
-/// `main` of a discipline's node binary: serves the nodes of `discipline`.
-pub fn node_main(disciplines: &[Discipline], discipline: &str) -> u8 {
+/// `main` of a node binary: serves the nodes of `discipline` (`None`: of any
+/// discipline, the `asesim-node` host of co-located nodes).
+pub fn node_main(disciplines: &[Discipline], discipline: Option<&str>) -> u8 {
     let cli = NodeCli::parse();
-    let name = format!("{discipline}[{}]", cli.node);
+    let name = format!("{}[{}]", discipline.unwrap_or("node"), cli.node.join("+"));
     report(
         &name,
         (|| {
             let (s, id) = cli.run.load(disciplines)?;
-            let Some(n) = s.node(&cli.node) else {
-                bail!(
-                    "{}: the scenario has no node '{}'",
-                    s.path.display(),
-                    cli.node
-                );
-            };
-            if n.config.discipline != discipline {
-                bail!(
-                "node '{}' is of discipline '{}', served by {}, not by this binary ({discipline})",
-                cli.node,
-                n.config.discipline,
-                n.discipline.binary
-            );
+            for node in &cli.node {
+                let Some(n) = s.node(node) else {
+                    bail!("{}: the scenario has no node '{node}'", s.path.display());
+                };
+                if let Some(d) = discipline {
+                    if n.config.discipline != d {
+                        bail!(
+                            "node '{node}' is of discipline '{}', served by {} (or asesim-node), not by this binary ({d})",
+                            n.config.discipline,
+                            n.discipline.binary
+                        );
+                    }
+                }
             }
-            run_node(&s, &cli.node, &id, &cli.run.zenoh)
+            let opts = crate::NodeOptions {
+                hop_timing: cli.hop_timing,
+            };
+            crate::run_nodes(&s, &cli.node, &id, &cli.run.zenoh, &opts)
         })(),
     )
 }

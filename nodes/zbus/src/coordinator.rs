@@ -4,7 +4,7 @@
 use crate::session::{decode_for_run, Endpoint, Event, ZenohArgs, COORDINATOR, RECORDER};
 use anyhow::{anyhow, Result};
 use lockstep::Scenario;
-use msgs::{encode, key, Control, Envelope, NodePhase, Payload, Status, Topic};
+use msgs::{encode, key, Control, Envelope, HopFigures, NodePhase, Payload, Status, Topic};
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 use zenoh::Wait;
@@ -49,6 +49,9 @@ pub struct RunSummary {
     pub wall: Duration,
     pub nodes: Vec<NodeFigures>,
     pub hops_per_stage: usize,
+    /// Each process's figures (`HopFigures`), where it sent them: the recorder's and
+    /// one per node process (a co-located group's under its nodes joined by `+`).
+    pub processes: Vec<HopFigures>,
 }
 
 impl RunSummary {
@@ -90,6 +93,8 @@ impl RunSummary {
 
 struct Seen {
     status: Option<Status>,
+    /// The figures of the process this participant is the first node of.
+    hop: Option<HopFigures>,
     last_heard: Option<Instant>,
     alive: bool,
 }
@@ -121,6 +126,7 @@ pub fn run_coordinator(
                 n.clone(),
                 Seen {
                     status: None,
+                    hop: None,
                     last_heard: None,
                     alive: false,
                 },
@@ -177,13 +183,20 @@ fn pump(ep: &mut Endpoint, seen: &mut BTreeMap<String, Seen>, timeout: Duration)
             Event::Status(bytes) => {
                 // A malformed heartbeat is a stranger's or a broken node's: ignore it
                 // rather than let it stop the run; hangs are caught by silence.
-                if let Ok(env) = decode_for_run(&run, &bytes, "heartbeat") {
-                    if let Payload::Status(st) = env.payload {
+                match decode_for_run(&run, &bytes, "heartbeat").map(|e| e.payload) {
+                    Ok(Payload::Status(st)) => {
                         if let Some(s) = seen.get_mut(&st.node) {
                             s.last_heard = Some(Instant::now());
                             s.status = Some(st);
                         }
                     }
+                    Ok(Payload::HopFigures(f)) => {
+                        let first = f.node.split('+').next().unwrap_or_default().to_owned();
+                        if let Some(s) = seen.get_mut(&first) {
+                            s.hop = Some(f);
+                        }
+                    }
+                    _ => {}
                 }
             }
             Event::Alive { name, present } => {
@@ -194,7 +207,7 @@ fn pump(ep: &mut Endpoint, seen: &mut BTreeMap<String, Seen>, timeout: Duration)
                     }
                 }
             }
-            Event::Data { .. } | Event::Control(_) => {}
+            Event::Data { .. } | Event::Control(_) | Event::Hello(_) | Event::Wake => {}
         }
         ev = ep.rx.try_recv().ok();
     }
@@ -214,6 +227,11 @@ fn figures(seen: &BTreeMap<String, Seen>) -> Vec<NodeFigures> {
             }
         })
         .collect()
+}
+
+/// The processes' figures, in participant order.
+fn processes(seen: &BTreeMap<String, Seen>) -> Vec<HopFigures> {
+    seen.values().filter_map(|s| s.hop.clone()).collect()
 }
 
 fn phase(s: &Seen) -> Option<NodePhase> {
@@ -364,6 +382,7 @@ fn coordinate(
                         wall: t0.elapsed(),
                         nodes: figures(seen),
                         hops_per_stage: scenario.hops_per_stage,
+                        processes: processes(seen),
                     });
                 }
             }
@@ -404,6 +423,7 @@ fn coordinate(
                 wall,
                 nodes: figures(seen),
                 hops_per_stage: scenario.hops_per_stage,
+                processes: processes(seen),
             });
         }
     }

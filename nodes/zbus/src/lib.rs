@@ -76,6 +76,6 @@ mod record;
 mod session;
 
 pub use coordinator::{run_coordinator, CoordinatorOptions, NodeFigures, RunSummary};
-pub use node::run_node;
+pub use node::{run_node, run_nodes, NodeOptions};
 pub use record::run_recorder;
-pub use session::{Endpoint, Event, ZenohArgs, COORDINATOR, HEARTBEAT, RECORDER};
+pub use session::{Endpoint, Event, Identity, ZenohArgs, COORDINATOR, HEARTBEAT, RECORDER};

@@ -1,63 +1,203 @@
-//! A discipline node over zenoh: one module of a scenario under the staged protocol.
+//! Discipline nodes over zenoh: one module of a scenario, or several co-located in one
+//! process, under the staged protocol.
+//!
+//! The hot path is the subscriber callback. zenoh's receive task runs it for each
+//! message; it decodes the envelope in place (no copy of the bytes, no allocation for
+//! the envelope), hands the payload to the participants that read it, advances them as
+//! far as their inputs allow and publishes what they produce, all before it returns.
+//! No other thread is woken on the way from a delivery to the next publication. The
+//! main thread only joins, takes the coordinator's commands and reports the end; the
+//! heartbeat thread reads atomics that the callback stores.
+//!
+//! Co-located nodes (several `--node`) exchange among themselves in memory, through
+//! the same [`Participant`] state machines as the in-process runner, and publish every
+//! output on zenoh as well (for the recorder and for readers elsewhere): the result is
+//! the same bits whichever grouping runs it.
 
-use crate::session::{
-    decode_control, decode_for_run, Endpoint, Event, Hello, ZenohArgs, COORDINATOR, HELLO_PORT,
-};
+use crate::session::{decode_control, Endpoint, Event, Hello, Identity, ZenohArgs, COORDINATOR};
 use anyhow::{anyhow, bail, Result};
-use lockstep::{Participant, Progress, Scenario};
-use msgs::{encode, key, Control, Envelope, NodePhase, Topic};
-use std::collections::{BTreeSet, HashMap};
+use lockstep::{Outgoing, Participant, Progress, Scenario};
+use msgs::{decode_stamped, encode_into, key, Control, HopFigures, NodePhase, Payload, Topic};
+use std::collections::{BTreeMap, BTreeSet};
 use std::sync::atomic::Ordering;
-use std::time::{Duration, Instant};
+use std::sync::mpsc::Sender;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use zenoh::pubsub::Publisher;
 use zenoh::Wait;
+
+/// Options of a node process.
+#[derive(Debug, Clone, Default)]
+pub struct NodeOptions {
+    /// Attach the send time to every data message and measure each delivery's transit
+    /// (publication to delivery) from it: the per-hop breakdown of `asesim bench`. The
+    /// clocks of the processes must agree (one host). Off by default: it costs an
+    /// attachment per message.
+    pub hop_timing: bool,
+}
 
 /// Runs node `node` of `scenario` in run `run_id` until the coordinator ends the run.
 /// Returns an error (and the process should exit non-zero) if the run was aborted, the
 /// coordinator went away, or this node failed; the error names what happened.
 pub fn run_node(scenario: &Scenario, node: &str, run_id: &str, z: &ZenohArgs) -> Result<()> {
-    let Some(info) = scenario.node(node) else {
-        let names: Vec<_> = scenario
-            .nodes
-            .iter()
-            .map(|n| n.config.name.as_str())
-            .collect();
-        bail!(
-            "{}: the scenario has no node '{node}' (its nodes: {})",
-            scenario.path.display(),
-            names.join(", ")
-        );
-    };
-    let module = scenario.build_module(node)?;
-    let run = scenario.run();
-    let mut part = Participant::new(node, module, run.t0_s, run.dt_s, scenario.last_step)?;
+    run_nodes(
+        scenario,
+        &[node.to_owned()],
+        run_id,
+        z,
+        &NodeOptions::default(),
+    )
+}
 
-    let mut ep = Endpoint::open(z, run_id, node)?;
-    let providers: BTreeSet<String> = info.sources.iter().map(|s| s.node.clone()).collect();
-    let mut routes: HashMap<(String, String), Vec<usize>> = HashMap::new();
-    for (i, s) in info.sources.iter().enumerate() {
-        routes
-            .entry((s.node.clone(), s.port.clone()))
-            .or_default()
-            .push(i);
+/// Runs the nodes `nodes` of `scenario` together in this process (co-located: they
+/// exchange in memory, zenoh carries what crosses to other processes). Each keeps its
+/// own identity on the bus: its liveliness token, heartbeat, hello and data keys.
+pub fn run_nodes(
+    scenario: &Scenario,
+    nodes: &[String],
+    run_id: &str,
+    z: &ZenohArgs,
+    opts: &NodeOptions,
+) -> Result<()> {
+    if nodes.is_empty() {
+        bail!("no node to run");
     }
+    let mut seen = BTreeSet::new();
+    for n in nodes {
+        if scenario.node(n).is_none() {
+            let names: Vec<_> = scenario
+                .nodes
+                .iter()
+                .map(|n| n.config.name.as_str())
+                .collect();
+            bail!(
+                "{}: the scenario has no node '{n}' (its nodes: {})",
+                scenario.path.display(),
+                names.join(", ")
+            );
+        }
+        if !seen.insert(n.as_str()) {
+            bail!("node '{n}' is given twice");
+        }
+    }
+    let run = scenario.run();
+    let mut ep = Endpoint::open(z, run_id, &nodes[0])?;
+    for n in &nodes[1..] {
+        ep.add_identity(n)?;
+    }
+    let index: BTreeMap<&str, usize> = nodes
+        .iter()
+        .enumerate()
+        .map(|(i, n)| (n.as_str(), i))
+        .collect();
+
+    let mut members = Vec::with_capacity(nodes.len());
+    // (provider, port) outside this process -> the (member, input) pairs that read it.
+    let mut external: BTreeMap<(String, String), Vec<(usize, usize)>> = BTreeMap::new();
+    let mut internal: Vec<Vec<Vec<(usize, usize)>>> = Vec::new();
+    for (mi, name) in nodes.iter().enumerate() {
+        let Some(info) = scenario.node(name) else {
+            bail!("node '{name}' vanished from the scenario");
+        };
+        internal.push(vec![Vec::new(); info.outputs.len()]);
+        let module = scenario.build_module(name)?;
+        let part = Participant::new(name, module, run.t0_s, run.dt_s, scenario.last_step)?;
+        let pubs = info
+            .outputs
+            .iter()
+            .map(|o| {
+                let k = |stage| {
+                    key(
+                        run_id,
+                        Topic::Data {
+                            node: name,
+                            port: &o.name,
+                            stage,
+                        },
+                    )
+                };
+                Ok([
+                    ep.publisher(&k(1))?,
+                    ep.publisher(&k(2))?,
+                    ep.publisher(&k(3))?,
+                    ep.publisher(&k(4))?,
+                ])
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let Some(ident) = ep.identity(mi).cloned() else {
+            bail!("node '{name}': no identity");
+        };
+        members.push(Member {
+            part,
+            pubs,
+            internal: Vec::new(),
+            ident,
+            finished: false,
+            reported: false,
+        });
+    }
+    for (mi, name) in nodes.iter().enumerate() {
+        let Some(info) = scenario.node(name) else {
+            continue;
+        };
+        for (ii, s) in info.sources.iter().enumerate() {
+            match index.get(s.node.as_str()) {
+                Some(&src) => {
+                    let Some(oi) = scenario
+                        .node(&s.node)
+                        .and_then(|n| n.outputs.iter().position(|o| o.name == s.port))
+                    else {
+                        bail!("node '{name}' reads {s}, which is no output");
+                    };
+                    internal[src][oi].push((mi, ii));
+                }
+                None => external
+                    .entry((s.node.clone(), s.port.clone()))
+                    .or_default()
+                    .push((mi, ii)),
+            }
+        }
+    }
+    for (m, r) in members.iter_mut().zip(internal) {
+        m.internal = r;
+    }
+    let providers: BTreeSet<String> = external.keys().map(|(n, _)| n.clone()).collect();
+    let label = nodes.join("+");
+    let core = Arc::new(Mutex::new(Core {
+        run: run_id.to_owned(),
+        label: label.clone(),
+        members,
+        started: false,
+        failure: None,
+        wake: ep.sender(),
+        out: Vec::new(),
+        buf: Vec::new(),
+        hop_timing: opts.hop_timing,
+        fig: Figures::default(),
+        t_start: None,
+        t_end: None,
+    }));
+
     for p in &providers {
-        ep.subscribe_node(p)?;
+        ep.subscribe_hello(p)?;
+    }
+    for ((node, port), route) in external {
+        let core = Arc::clone(&core);
+        let k = key(run_id, Topic::PortData { node: &node, port: &port });
+        let what = format!("message on {node}/{port}");
+        ep.subscribe_callback(&k, move |s| {
+            let sent_ns = s.attachment().and_then(|a| {
+                let b = a.to_bytes();
+                <[u8; 8]>::try_from(&b[..]).ok().map(u64::from_le_bytes)
+            });
+            let bytes = s.payload().to_bytes();
+            if let Ok(mut c) = core.lock() {
+                c.on_data(&route, &bytes, sent_ns, &what);
+            }
+        })?;
     }
     ep.subscribe_control()?;
     ep.watch_alive(Some(COORDINATOR))?;
-    let publishers = info
-        .outputs
-        .iter()
-        .map(|o| {
-            ep.publisher(&key(
-                run_id,
-                Topic::Data {
-                    node,
-                    port: &o.name,
-                },
-            ))
-        })
-        .collect::<Result<Vec<_>>>()?;
     let mut hello = Hello::new(&ep, providers)?;
     ep.declare_alive()?;
     ep.start_heartbeat()?;
@@ -65,20 +205,12 @@ pub fn run_node(scenario: &Scenario, node: &str, run_id: &str, z: &ZenohArgs) ->
     // With [run.stop_on_divergence] the coordinator may end the run before the last
     // step (the recorder found it diverging): that end is a clean one.
     let may_end_early = run.stop_on_divergence.is_some();
-    let result = serve(
-        &mut ep,
-        &mut part,
-        &mut hello,
-        &routes,
-        &publishers,
-        may_end_early,
-    );
+    let result = serve(&mut ep, &core, &mut hello, may_end_early);
     if let Err(e) = &result {
         let msg = format!("{e:#}");
-        ep.set_status(|s| {
-            s.phase = NodePhase::Failed;
-            s.error = Some(msg);
-        });
+        for id in ep.identities() {
+            id.set_phase(NodePhase::Failed, Some(msg.clone()));
+        }
         let _ = ep.publish_status_now();
         // Give the failure report a moment to leave before the session closes.
         std::thread::sleep(Duration::from_millis(100));
@@ -87,21 +219,252 @@ pub fn run_node(scenario: &Scenario, node: &str, run_id: &str, z: &ZenohArgs) ->
     result
 }
 
+/// One co-located participant.
+struct Member {
+    part: Participant,
+    /// pubs[output][stage - 1]: the stage is the last chunk of the key.
+    pubs: Vec<[Publisher<'static>; 4]>,
+    /// internal[output] = the (member, input) pairs in this process that read it.
+    internal: Vec<Vec<(usize, usize)>>,
+    ident: Arc<Identity>,
+    finished: bool,
+    /// Its figures and `Done` have been published.
+    reported: bool,
+}
+
+/// The process's counts, for [`HopFigures`].
+#[derive(Debug, Default, Clone)]
+struct Figures {
+    deliveries: u64,
+    publications: u64,
+    compute: Duration,
+    publish: Duration,
+    transit_ns: u64,
+    timed: u64,
+}
+
+/// What the data callbacks and the main thread share, behind one lock.
+struct Core {
+    run: String,
+    label: String,
+    members: Vec<Member>,
+    started: bool,
+    failure: Option<String>,
+    wake: Sender<Event>,
+    /// Scratch: a participant's outgoing messages, and the encoding buffer.
+    out: Vec<Outgoing>,
+    buf: Vec<u8>,
+    hop_timing: bool,
+    fig: Figures,
+    t_start: Option<Instant>,
+    t_end: Option<Instant>,
+}
+
+fn now_ns() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
+}
+
+impl Core {
+    /// A data message for the (member, input) pairs of `route`.
+    fn on_data(&mut self, route: &[(usize, usize)], bytes: &[u8], sent_ns: Option<u64>, what: &str) {
+        if self.failure.is_some() {
+            return;
+        }
+        let t0 = Instant::now();
+        if let Some(t) = sent_ns {
+            self.fig.transit_ns += now_ns().saturating_sub(t);
+            self.fig.timed += 1;
+        }
+        self.fig.deliveries += 1;
+        let r = self.deliver(route, bytes, what).and_then(|()| {
+            self.fig.compute += t0.elapsed();
+            if self.started {
+                self.pump()
+            } else {
+                Ok(())
+            }
+        });
+        if let Err(e) = r {
+            self.fail(e);
+        }
+    }
+
+    fn deliver(&mut self, route: &[(usize, usize)], bytes: &[u8], what: &str) -> Result<()> {
+        let m = decode_stamped(bytes, &self.run).map_err(|e| anyhow!("{what}: {e}"))?;
+        if let Some((&(lm, li), rest)) = route.split_last() {
+            for &(mi, ii) in rest {
+                self.members[mi]
+                    .part
+                    .deliver(ii, m.step, m.stage, m.payload.clone())?;
+            }
+            self.members[lm]
+                .part
+                .deliver(li, m.step, m.stage, m.payload)?;
+        }
+        Ok(())
+    }
+
+    fn fail(&mut self, e: anyhow::Error) {
+        if self.failure.is_none() {
+            self.failure = Some(format!("{e:#}"));
+            let _ = self.wake.send(Event::Wake);
+        }
+    }
+
+    /// Advances every member as far as its inputs allow, routing outputs to the
+    /// members that read them and publishing each on zenoh, until none moves.
+    fn pump(&mut self) -> Result<()> {
+        let t = Instant::now();
+        let mut publish = Duration::ZERO;
+        let n = self.members.len();
+        loop {
+            // Co-located members stay within one step of the slowest of them, as in
+            // the in-process runner: a source member would otherwise compute the whole
+            // run at once into its neighbours' early-input buffers.
+            if n > 1 {
+                let slowest = self
+                    .members
+                    .iter()
+                    .filter(|m| !m.finished)
+                    .map(|m| m.part.position().0)
+                    .min();
+                if let Some(s) = slowest {
+                    for m in &mut self.members {
+                        m.part.cap(s.saturating_add(1));
+                    }
+                }
+            }
+            let mut moved = false;
+            for i in 0..n {
+                if self.members[i].finished {
+                    continue;
+                }
+                let before = self.members[i].part.position();
+                let mut out = std::mem::take(&mut self.out);
+                let progress = self.members[i].part.advance(&mut out);
+                let progress = match progress {
+                    Ok(p) => p,
+                    Err(e) => {
+                        self.out = out;
+                        return Err(e.into());
+                    }
+                };
+                if !out.is_empty() || self.members[i].part.position() != before {
+                    moved = true;
+                }
+                for o in out.drain(..) {
+                    publish += self.publish(i, &o)?;
+                    let readers = self.members[i].internal[o.port].len();
+                    for t in 0..readers {
+                        let (mi, ii) = self.members[i].internal[o.port][t];
+                        if t + 1 < readers {
+                            self.members[mi]
+                                .part
+                                .deliver(ii, o.step, o.stage, o.payload.clone())?;
+                        } else {
+                            // The last reader takes the payload itself.
+                            self.members[mi].part.deliver(ii, o.step, o.stage, o.payload)?;
+                            break;
+                        }
+                    }
+                }
+                self.out = out;
+                let m = &mut self.members[i];
+                let (step, stage) = m.part.position();
+                m.ident.set_position(step, stage);
+                if progress == Progress::Finished && !m.finished {
+                    m.finished = true;
+                    moved = true;
+                    let _ = self.wake.send(Event::Wake);
+                }
+            }
+            if !moved {
+                break;
+            }
+        }
+        let spent = t.elapsed();
+        self.fig.publish += publish;
+        self.fig.compute += spent.saturating_sub(publish);
+        if self.members.iter().all(|m| m.finished) && self.t_end.is_none() {
+            self.t_end = Some(Instant::now());
+        }
+        let compute_ns = self.fig.compute.as_nanos() as u64;
+        let wait_ns = self.waiting().as_nanos() as u64;
+        for m in &self.members {
+            m.ident.set_times(compute_ns, wait_ns);
+        }
+        Ok(())
+    }
+
+    /// Encodes and publishes one output; returns the time spent in zenoh's `put`.
+    fn publish(&mut self, member: usize, o: &Outgoing) -> Result<Duration> {
+        encode_into(&self.run, o.step, o.stage, &o.payload, &mut self.buf);
+        let m = &self.members[member];
+        let Some(p) = m.pubs.get(o.port).and_then(|p| p.get(usize::from(o.stage) - 1)) else {
+            bail!("{}: no publisher for output {} stage {}", m.part.name(), o.port, o.stage);
+        };
+        let t = Instant::now();
+        // zenoh takes the bytes by value: one allocation per publication, the buffer
+        // handed over (the encoding itself reuses `buf`).
+        let put = p.put(self.buf.as_slice());
+        let put = if self.hop_timing {
+            put.attachment(now_ns().to_le_bytes().to_vec())
+        } else {
+            put
+        };
+        put.wait().map_err(|e| {
+            anyhow!(
+                "{}: publish output {}: {e}",
+                m.part.name(),
+                m.part.outputs()[o.port].name
+            )
+        })?;
+        self.fig.publications += 1;
+        Ok(t.elapsed())
+    }
+
+    /// Wall time since the start not spent computing or publishing.
+    fn waiting(&self) -> Duration {
+        let Some(t0) = self.t_start else {
+            return Duration::ZERO;
+        };
+        let end = self.t_end.unwrap_or_else(Instant::now);
+        end.duration_since(t0)
+            .saturating_sub(self.fig.compute + self.fig.publish)
+    }
+
+    fn figures(&self) -> HopFigures {
+        let running = match (self.t_start, self.t_end) {
+            (Some(a), Some(b)) => b.duration_since(a),
+            (Some(a), None) => a.elapsed(),
+            _ => Duration::ZERO,
+        };
+        HopFigures {
+            node: self.label.clone(),
+            deliveries: self.fig.deliveries,
+            unused_deliveries: 0,
+            publications: self.fig.publications,
+            running_ns: running.as_nanos() as u64,
+            compute_ns: self.fig.compute.as_nanos() as u64,
+            publish_ns: self.fig.publish.as_nanos() as u64,
+            transit_ns: self.fig.transit_ns,
+            timed_deliveries: self.fig.timed,
+        }
+    }
+}
+
 fn serve(
     ep: &mut Endpoint,
-    part: &mut Participant,
+    core: &Mutex<Core>,
     hello: &mut Hello,
-    routes: &HashMap<(String, String), Vec<usize>>,
-    publishers: &[zenoh::pubsub::Publisher<'static>],
     may_end_early: bool,
 ) -> Result<()> {
     let run = ep.run_id.clone();
+    let lock = || core.lock().map_err(|_| anyhow!("node state poisoned"));
     let mut started = false;
-    let mut finished = false;
-    let mut compute = Duration::ZERO;
-    let mut wait = Duration::ZERO;
     let mut coordinator_seen = false;
-    let mut out = Vec::new();
     loop {
         if ep.signalled.load(Ordering::Relaxed) {
             bail!("stopped by a signal");
@@ -109,73 +472,75 @@ fn serve(
         if !started {
             hello.tick(ep)?;
             if hello.complete() && ep.status().phase == NodePhase::Joining {
-                ep.set_status(|s| s.phase = NodePhase::Ready);
-                ep.publish_status_now()?;
-            }
-        } else if !finished {
-            let t = Instant::now();
-            let progress = part.advance(&mut out)?;
-            for o in out.drain(..) {
-                let bytes = encode(&Envelope::new(&run, o.step, o.stage, o.payload));
-                publishers[o.port]
-                    .put(bytes)
-                    .wait()
-                    .map_err(|e| anyhow!("publish output {}: {e}", part.outputs()[o.port].name))?;
-            }
-            compute += t.elapsed();
-            let (step, stage) = part.position();
-            ep.set_status(|s| {
-                s.step = step;
-                s.stage = stage;
-                s.compute_ns = compute.as_nanos() as u64;
-                s.wait_ns = wait.as_nanos() as u64;
-            });
-            if progress == Progress::Finished {
-                finished = true;
-                ep.set_status(|s| s.phase = NodePhase::Done);
+                for id in ep.identities() {
+                    id.set_phase(NodePhase::Ready, None);
+                }
                 ep.publish_status_now()?;
             }
         }
-        // Block for the next event, then take whatever else has arrived.
-        let t = Instant::now();
-        let timeout = if started && !finished {
+        // What the callbacks did: a failure, or members that finished.
+        {
+            let mut c = lock()?;
+            if let Some(f) = c.failure.take() {
+                bail!("{f}");
+            }
+            if c.members.iter().all(|m| m.finished) && !c.members.iter().all(|m| m.reported) {
+                // The process's figures before the last `Done`: the coordinator may end
+                // the run as soon as it hears it. They go on the first member's key.
+                let figures = c.figures();
+                c.members[0]
+                    .ident
+                    .publish_payload(Payload::HopFigures(figures))?;
+            }
+            for m in c.members.iter_mut().filter(|m| m.finished && !m.reported) {
+                m.ident.set_phase(NodePhase::Done, None);
+                m.ident.publish()?;
+                m.reported = true;
+            }
+        }
+        let timeout = if started {
             Duration::from_millis(100)
         } else {
             Duration::from_millis(20)
         };
-        let first = ep.next(timeout)?;
-        if started && !finished {
-            wait += t.elapsed();
-        }
-        let mut ev = first;
+        let mut ev = ep.next(timeout)?;
         while let Some(e) = ev {
             match e {
-                Event::Data { node, port, bytes } => {
-                    if port == HELLO_PORT {
-                        hello.heard_from(&node);
-                    } else if let Some(ports) = routes.get(&(node.clone(), port.clone())) {
-                        let env =
-                            decode_for_run(&run, &bytes, &format!("message on {node}/{port}"))?;
-                        if let Some((&last, rest)) = ports.split_last() {
-                            for &i in rest {
-                                part.deliver(i, env.step, env.stage, env.payload.clone())?;
-                            }
-                            part.deliver(last, env.step, env.stage, env.payload)?;
-                        }
-                    }
-                }
+                Event::Hello(node) => hello.heard_from(&node),
+                Event::Data { .. } | Event::Status(_) | Event::Wake => {}
                 Event::Control(bytes) => match decode_control(&run, &bytes)? {
                     Control::Start { granted_step, .. } => {
                         if !started && hello.complete() {
                             started = true;
-                            part.grant(granted_step);
-                            ep.set_status(|s| s.phase = NodePhase::Running);
+                            for id in ep.identities() {
+                                id.set_phase(NodePhase::Running, None);
+                            }
                             ep.publish_status_now()?;
+                            let mut c = lock()?;
+                            c.started = true;
+                            c.t_start = Some(Instant::now());
+                            for m in &mut c.members {
+                                m.part.grant(granted_step);
+                            }
+                            if let Err(e) = c.pump() {
+                                c.fail(e);
+                            }
                         }
                     }
-                    Control::Grant { up_to_step } => part.grant(up_to_step),
+                    Control::Grant { up_to_step } => {
+                        let mut c = lock()?;
+                        for m in &mut c.members {
+                            m.part.grant(up_to_step);
+                        }
+                        if c.started {
+                            if let Err(e) = c.pump() {
+                                c.fail(e);
+                            }
+                        }
+                    }
                     Control::Abort { reason } => bail!("run aborted by the coordinator: {reason}"),
                     Control::End => {
+                        let finished = lock()?.members.iter().all(|m| m.finished);
                         if finished || may_end_early {
                             return Ok(());
                         }
@@ -189,7 +554,6 @@ fn serve(
                         bail!("the coordinator went away (its liveliness token was dropped)");
                     }
                 }
-                Event::Status(_) => {}
             }
             ev = ep.rx.try_recv().ok();
         }

@@ -2,17 +2,16 @@
 //! every way the run ends.
 
 use crate::session::{
-    decode_control, decode_for_run, Endpoint, Event, Hello, ZenohArgs, COORDINATOR, HELLO_PORT,
-    RECORDER,
+    decode_control, decode_for_run, Endpoint, Event, Hello, ZenohArgs, COORDINATOR, RECORDER,
 };
 use anyhow::{bail, Result};
 use lockstep::Scenario;
-use msgs::{Control, NodePhase};
+use msgs::{Control, HopFigures, NodePhase};
 use recorder::{Ending, Recorder, RunMeta};
 use std::collections::BTreeSet;
 use std::path::Path;
 use std::sync::atomic::Ordering;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 /// Records run `run_id` of `scenario` into `out`. On success every step is in the
 /// file; on any failure the file is still finalized with what arrived, and the error
@@ -28,7 +27,9 @@ pub fn run_recorder(
     let fox = recorder::foxglove::FoxgloveOptions::default();
     let mut rec = Recorder::create_with_foxglove(out, scenario, meta, foxglove.then_some(&fox))?;
     let mut ep = Endpoint::open(z, run_id, RECORDER)?;
-    ep.subscribe_all_data()?;
+    // Stage 1 only (the step boundaries it records) unless the scenario records every
+    // stage: zenoh then never delivers it stages 2-4.
+    ep.subscribe_recorded_data(scenario.file.record.stages)?;
     ep.subscribe_control()?;
     // Every participant's token: the coordinator's (the run is over when it goes) and
     // the nodes' (a node lost mid-run goes into the log).
@@ -42,7 +43,18 @@ pub fn run_recorder(
     ep.declare_alive()?;
     ep.start_heartbeat()?;
 
-    let result = serve(&mut ep, &mut rec, &mut hello, run_id, scenario);
+    let mut counts = HopFigures {
+        node: RECORDER.to_owned(),
+        deliveries: 0,
+        unused_deliveries: 0,
+        publications: 0,
+        running_ns: 0,
+        compute_ns: 0,
+        publish_ns: 0,
+        transit_ns: 0,
+        timed_deliveries: 0,
+    };
+    let result = serve(&mut ep, &mut rec, &mut hello, run_id, scenario, &mut counts);
     let ending = match &result {
         Ok(()) => Ending::Complete,
         Err(e) => Ending::Aborted(format!("{e:#}")),
@@ -68,6 +80,9 @@ pub fn run_recorder(
             }
         }
     });
+    if let Some(id) = ep.identity(0) {
+        let _ = id.publish_payload(msgs::Payload::HopFigures(counts));
+    }
     let _ = ep.publish_status_now();
     if result.is_ok() && fin.is_ok() {
         // Done: stay until the coordinator ends the run, so it hears we are done.
@@ -150,8 +165,10 @@ fn serve(
     hello: &mut Hello,
     run: &str,
     scenario: &Scenario,
+    counts: &mut HopFigures,
 ) -> Result<()> {
     let mut started = false;
+    let mut t_start: Option<Instant> = None;
     let mut coordinator_seen = false;
     loop {
         if ep.signalled.load(Ordering::Relaxed) {
@@ -171,14 +188,23 @@ fn serve(
         let mut ev = ep.next(Duration::from_millis(20))?;
         while let Some(e) = ev {
             match e {
+                Event::Hello(node) => hello.heard_from(&node),
                 Event::Data { node, port, bytes } => {
-                    if port == HELLO_PORT {
-                        hello.heard_from(&node);
-                    } else if let Some(ch) = rec.channel(&node, &port) {
+                    if let Some(ch) = rec.channel(&node, &port) {
+                        let t = Instant::now();
                         let env =
                             decode_for_run(run, &bytes, &format!("message on {node}/{port}"))?;
+                        if env.stage == 1 || scenario.file.record.stages {
+                            counts.deliveries += 1;
+                        } else {
+                            counts.unused_deliveries += 1;
+                        }
                         rec.record(ch, env.step, env.stage, &env.payload)?;
+                        counts.compute_ns += t.elapsed().as_nanos() as u64;
                         if rec.is_complete() {
+                            if let Some(t0) = t_start {
+                                counts.running_ns = t0.elapsed().as_nanos() as u64;
+                            }
                             log_leaves(rec, scenario);
                             return Ok(());
                         }
@@ -188,6 +214,7 @@ fn serve(
                     Control::Start { .. } => {
                         if !started && hello.complete() {
                             started = true;
+                            t_start = Some(Instant::now());
                             ep.set_status(|s| s.phase = NodePhase::Running);
                             ep.publish_status_now()?;
                         }
@@ -219,7 +246,7 @@ fn serve(
                         );
                     }
                 }
-                Event::Status(_) => {}
+                Event::Status(_) | Event::Wake => {}
             }
             ev = ep.rx.try_recv().ok();
         }

@@ -6,7 +6,7 @@ use anyhow::{anyhow, bail, Context, Result};
 use msgs::{decode, encode, key, Control, Envelope, NodePhase, Payload, Status, Topic};
 use std::collections::BTreeSet;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicU8, Ordering};
 use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
@@ -99,7 +99,9 @@ fn json_list(v: &[String]) -> String {
     format!("[{}]", items.join(","))
 }
 
-/// What arrives at a participant.
+/// What arrives at a participant's main thread. A discipline node takes its data in
+/// the subscriber callbacks themselves (see `node.rs`): only the recorder's data and
+/// the control plane travel through this channel.
 #[derive(Debug)]
 pub enum Event {
     /// A message on a data key: the node and port it came from, and its bytes.
@@ -108,6 +110,8 @@ pub enum Event {
         port: String,
         bytes: Vec<u8>,
     },
+    /// A hello from `node` (the join handshake).
+    Hello(String),
     Control(Vec<u8>),
     Status(Vec<u8>),
     /// A liveliness token appeared or went away.
@@ -115,15 +119,20 @@ pub enum Event {
         name: String,
         present: bool,
     },
+    /// Something the main thread must look at happened in a data callback (a
+    /// participant finished or failed). Sent once per such change, never per message.
+    Wake,
 }
 
-/// Decodes a data key `asesim/{run}/data/{node}/{port}` into (node, port).
+/// Decodes a data key `asesim/{run}/data/{node}/{port}/{stage}` (or a hello,
+/// `.../data/{node}/_hello`) into (node, port).
 fn data_key(run: &str, k: &str) -> Option<(String, String)> {
     let rest = k
         .strip_prefix("asesim/")?
         .strip_prefix(run)?
         .strip_prefix("/data/")?;
     let (n, p) = rest.split_once('/')?;
+    let p = p.split_once('/').map_or(p, |(port, _stage)| port);
     Some((n.to_owned(), p.to_owned()))
 }
 
@@ -131,14 +140,90 @@ fn last_chunk(k: &str) -> String {
     k.rsplit('/').next().unwrap_or_default().to_owned()
 }
 
-/// One process's place in a run: its session, its event channel, its heartbeat.
+/// One participant's heartbeat: its phase and error behind a lock (they change a few
+/// times a run), its position and times in atomics (they change at every stage and
+/// must cost the hot path nothing).
+#[derive(Debug)]
+pub struct Identity {
+    pub name: String,
+    phase: Mutex<(NodePhase, Option<String>)>,
+    step: AtomicU64,
+    stage: AtomicU8,
+    compute_ns: AtomicU64,
+    wait_ns: AtomicU64,
+    publisher: zenoh::pubsub::Publisher<'static>,
+    run_id: String,
+}
+
+impl Identity {
+    /// Updates the position and times (relaxed stores: the heartbeat reads them later).
+    pub fn set_position(&self, step: u64, stage: u8) {
+        self.step.store(step, Ordering::Relaxed);
+        self.stage.store(stage, Ordering::Relaxed);
+    }
+
+    pub fn set_times(&self, compute_ns: u64, wait_ns: u64) {
+        self.compute_ns.store(compute_ns, Ordering::Relaxed);
+        self.wait_ns.store(wait_ns, Ordering::Relaxed);
+    }
+
+    pub fn set_phase(&self, phase: NodePhase, error: Option<String>) {
+        if let Ok(mut p) = self.phase.lock() {
+            *p = (phase, error);
+        }
+    }
+
+    pub fn status(&self) -> Status {
+        let (phase, error) = self
+            .phase
+            .lock()
+            .map(|p| p.clone())
+            .unwrap_or_else(|p| p.into_inner().clone());
+        Status {
+            node: self.name.clone(),
+            phase,
+            step: self.step.load(Ordering::Relaxed),
+            stage: self.stage.load(Ordering::Relaxed),
+            compute_ns: self.compute_ns.load(Ordering::Relaxed),
+            wait_ns: self.wait_ns.load(Ordering::Relaxed),
+            error,
+        }
+    }
+
+    /// Publishes the status now.
+    pub fn publish(&self) -> Result<()> {
+        let s = self.status();
+        self.publisher
+            .put(encode(&Envelope::new(
+                &self.run_id,
+                s.step,
+                0,
+                Payload::Status(s),
+            )))
+            .wait()
+            .map_err(|e| anyhow!("{}: publish status: {e}", self.name))
+    }
+
+    /// Publishes a payload other than a heartbeat on this participant's status key
+    /// (its [`msgs::HopFigures`]).
+    pub fn publish_payload(&self, p: Payload) -> Result<()> {
+        let step = self.step.load(Ordering::Relaxed);
+        self.publisher
+            .put(encode(&Envelope::new(&self.run_id, step, 0, p)))
+            .wait()
+            .map_err(|e| anyhow!("{}: publish on the status key: {e}", self.name))
+    }
+}
+
+/// One process's place in a run: its session, its event channel, its heartbeat, and
+/// the participants it speaks for (one, or several co-located nodes).
 pub struct Endpoint {
     pub session: Session,
     pub run_id: String,
     pub name: String,
     pub rx: Receiver<Event>,
     tx: Sender<Event>,
-    status: Arc<Mutex<Status>>,
+    identities: Vec<Arc<Identity>>,
     stop: Arc<AtomicBool>,
     heartbeat: Option<JoinHandle<()>>,
     keep: Vec<Box<dyn std::any::Any + Send>>,
@@ -165,40 +250,76 @@ impl Endpoint {
             signal_hook::flag::register(sig, Arc::clone(&signalled))
                 .with_context(|| format!("cannot install the handler of signal {sig}"))?;
         }
-        Ok(Self {
+        let mut ep = Self {
             session,
             run_id: run_id.to_owned(),
             name: name.to_owned(),
             rx,
             tx,
-            status: Arc::new(Mutex::new(Status {
-                node: name.to_owned(),
-                phase: NodePhase::Joining,
-                step: 0,
-                stage: 0,
-                compute_ns: 0,
-                wait_ns: 0,
-                error: None,
-            })),
+            identities: Vec::new(),
             stop: Arc::new(AtomicBool::new(false)),
             heartbeat: None,
             keep: Vec::new(),
             signalled,
-        })
+        };
+        ep.add_identity(name)?;
+        Ok(ep)
+    }
+
+    /// Speaks for one more participant `name` in this process (a co-located node):
+    /// its own heartbeat and status key. Returns its index.
+    pub fn add_identity(&mut self, name: &str) -> Result<usize> {
+        let publisher = self.publisher(&key(&self.run_id, Topic::Status { node: name }))?;
+        self.identities.push(Arc::new(Identity {
+            name: name.to_owned(),
+            phase: Mutex::new((NodePhase::Joining, None)),
+            step: AtomicU64::new(0),
+            stage: AtomicU8::new(0),
+            compute_ns: AtomicU64::new(0),
+            wait_ns: AtomicU64::new(0),
+            publisher,
+            run_id: self.run_id.clone(),
+        }));
+        Ok(self.identities.len() - 1)
+    }
+
+    /// The participant this process speaks for at index `i` (0: the first).
+    pub fn identity(&self, i: usize) -> Option<&Arc<Identity>> {
+        self.identities.get(i)
+    }
+
+    pub fn identities(&self) -> &[Arc<Identity>] {
+        &self.identities
+    }
+
+    /// A sender into this process's event channel (for data callbacks to wake the
+    /// main thread).
+    pub fn sender(&self) -> Sender<Event> {
+        self.tx.clone()
     }
 
     fn zerr(&self, what: &str, e: zenoh::Error) -> anyhow::Error {
         anyhow!("{}: {what}: {e}", self.name)
     }
 
-    /// Subscribes to the data keys of `node` (all its ports and its hello).
-    pub fn subscribe_node(&mut self, node: &str) -> Result<()> {
-        self.subscribe_data(&key(&self.run_id, Topic::NodeData { node }))
+    /// Keeps a declared entity (subscriber, token) alive as long as the endpoint.
+    pub fn keep(&mut self, v: Box<dyn std::any::Any + Send>) {
+        self.keep.push(v);
     }
 
-    /// Subscribes to every data key of the run.
-    pub fn subscribe_all_data(&mut self) -> Result<()> {
-        self.subscribe_data(&key(&self.run_id, Topic::AllData))
+    /// Subscribes to the data keys the recorder records: stage 1 of every output
+    /// (`all_stages`: every stage), through the event channel.
+    pub fn subscribe_recorded_data(&mut self, all_stages: bool) -> Result<()> {
+        let k = if all_stages {
+            key(&self.run_id, Topic::AllData)
+        } else {
+            key(&self.run_id, Topic::StageData { stage: 1 })
+        };
+        self.subscribe_data(&k)?;
+        if !all_stages {
+            self.subscribe_data(&key(&self.run_id, Topic::AllHellos))?;
+        }
+        Ok(())
     }
 
     fn subscribe_data(&mut self, k: &str) -> Result<()> {
@@ -209,11 +330,16 @@ impl Endpoint {
             .declare_subscriber(k)
             .callback(move |s| {
                 if let Some((node, port)) = data_key(&run, s.key_expr().as_str()) {
-                    let _ = tx.send(Event::Data {
-                        node,
-                        port,
-                        bytes: s.payload().to_bytes().into_owned(),
-                    });
+                    let ev = if port == HELLO_PORT {
+                        Event::Hello(node)
+                    } else {
+                        Event::Data {
+                            node,
+                            port,
+                            bytes: s.payload().to_bytes().into_owned(),
+                        }
+                    };
+                    let _ = tx.send(ev);
                 }
             })
             .wait()
@@ -222,6 +348,39 @@ impl Endpoint {
         Ok(())
     }
 
+    /// Subscribes to the hellos of `node`.
+    pub fn subscribe_hello(&mut self, node: &str) -> Result<()> {
+        let tx = self.tx.clone();
+        let name = node.to_owned();
+        let k = key(&self.run_id, Topic::Hello { node });
+        let sub = self
+            .session
+            .declare_subscriber(&k)
+            .callback(move |_| {
+                let _ = tx.send(Event::Hello(name.clone()));
+            })
+            .wait()
+            .map_err(|e| self.zerr(&format!("subscribe to {k}"), e))?;
+        self.keep.push(Box::new(sub));
+        Ok(())
+    }
+
+    /// Subscribes to key `k` with `callback` run in zenoh's receive task (the hot path
+    /// of a node: no hand-off to another thread).
+    pub fn subscribe_callback(
+        &mut self,
+        k: &str,
+        callback: impl Fn(zenoh::sample::Sample) + Send + Sync + 'static,
+    ) -> Result<()> {
+        let sub = self
+            .session
+            .declare_subscriber(k.to_owned())
+            .callback(callback)
+            .wait()
+            .map_err(|e| self.zerr(&format!("subscribe to {k}"), e))?;
+        self.keep.push(Box::new(sub));
+        Ok(())
+    }
     /// Subscribes to the coordinator's commands.
     pub fn subscribe_control(&mut self) -> Result<()> {
         let tx = self.tx.clone();
@@ -278,17 +437,20 @@ impl Endpoint {
         Ok(())
     }
 
-    /// Declares this participant's liveliness token (after its subscribers, so that
-    /// whoever sees it present can reach it).
+    /// Declares the liveliness token of every participant this process speaks for
+    /// (after its subscribers, so that whoever sees it present can reach it).
     pub fn declare_alive(&mut self) -> Result<()> {
-        let k = key(&self.run_id, Topic::Alive { node: &self.name });
-        let tok = self
-            .session
-            .liveliness()
-            .declare_token(&k)
-            .wait()
-            .map_err(|e| self.zerr("declare liveliness", e))?;
-        self.keep.push(Box::new(tok));
+        let names: Vec<String> = self.identities.iter().map(|i| i.name.clone()).collect();
+        for name in names {
+            let k = key(&self.run_id, Topic::Alive { node: &name });
+            let tok = self
+                .session
+                .liveliness()
+                .declare_token(&k)
+                .wait()
+                .map_err(|e| self.zerr("declare liveliness", e))?;
+            self.keep.push(Box::new(tok));
+        }
         Ok(())
     }
 
@@ -303,56 +465,58 @@ impl Endpoint {
             .map_err(|e| self.zerr(&format!("declare publisher {k}"), e))
     }
 
-    /// Starts the heartbeat thread: this participant's [`Status`] every
-    /// [`HEARTBEAT`], from a thread of its own so that a long computation is not taken
-    /// for a hang, while a stopped process (SIGSTOP, a debugger) falls silent.
+    /// Starts the heartbeat thread: the [`Status`] of every participant of this
+    /// process every [`HEARTBEAT`], from a thread of its own so that a long computation
+    /// is not taken for a hang, while a stopped process (SIGSTOP, a debugger) falls
+    /// silent. It reads the participants' atomics: the per-step path never waits for it.
     pub fn start_heartbeat(&mut self) -> Result<()> {
-        let p = self.publisher(&key(&self.run_id, Topic::Status { node: &self.name }))?;
-        let status = Arc::clone(&self.status);
+        let ids = self.identities.clone();
         let stop = Arc::clone(&self.stop);
-        let run = self.run_id.clone();
         self.heartbeat = Some(std::thread::spawn(move || {
             while !stop.load(Ordering::Relaxed) {
-                let s = match status.lock() {
-                    Ok(s) => s.clone(),
-                    Err(_) => break,
-                };
-                let _ = p
-                    .put(encode(&Envelope::new(&run, s.step, 0, Payload::Status(s))))
-                    .wait();
+                for id in &ids {
+                    let _ = id.publish();
+                }
                 std::thread::sleep(HEARTBEAT);
             }
         }));
         Ok(())
     }
 
-    /// Updates the heartbeat's content.
+    /// Updates the first participant's heartbeat content.
     pub fn set_status(&self, f: impl FnOnce(&mut Status)) {
-        if let Ok(mut s) = self.status.lock() {
+        if let Some(id) = self.identities.first() {
+            let mut s = id.status();
             f(&mut s);
+            id.set_position(s.step, s.stage);
+            id.set_times(s.compute_ns, s.wait_ns);
+            id.set_phase(s.phase, s.error);
         }
     }
 
+    /// The first participant's status.
     pub fn status(&self) -> Status {
-        self.status
-            .lock()
-            .map(|s| s.clone())
-            .unwrap_or_else(|p| p.into_inner().clone())
+        match self.identities.first() {
+            Some(id) => id.status(),
+            None => Status {
+                node: self.name.clone(),
+                phase: NodePhase::Joining,
+                step: 0,
+                stage: 0,
+                compute_ns: 0,
+                wait_ns: 0,
+                error: None,
+            },
+        }
     }
 
-    /// Publishes the current status at once (a phase change should not wait for the
-    /// next heartbeat).
+    /// Publishes the status of every participant at once (a phase change should not
+    /// wait for the next heartbeat).
     pub fn publish_status_now(&self) -> Result<()> {
-        let s = self.status();
-        let k = key(&self.run_id, Topic::Status { node: &self.name });
-        self.session
-            .put(
-                k,
-                encode(&Envelope::new(&self.run_id, s.step, 0, Payload::Status(s))),
-            )
-            .congestion_control(CongestionControl::Block)
-            .wait()
-            .map_err(|e| self.zerr("publish status", e))
+        for id in &self.identities {
+            id.publish()?;
+        }
+        Ok(())
     }
 
     /// Receives the next event, or `None` after `timeout`.
@@ -404,7 +568,8 @@ pub fn decode_control(run: &str, bytes: &[u8]) -> Result<Control> {
 /// `other`. Hellos keep going while waiting for the start, since a later joiner needs
 /// to hear ours.
 pub struct Hello {
-    publisher: zenoh::pubsub::Publisher<'static>,
+    /// One hello key per participant this process speaks for.
+    publishers: Vec<zenoh::pubsub::Publisher<'static>>,
     pub expected: BTreeSet<String>,
     pub heard: BTreeSet<String>,
     next: Instant,
@@ -424,8 +589,13 @@ pub const HELLO_PERIOD: Duration = Duration::from_millis(50);
 
 impl Hello {
     pub fn new(ep: &Endpoint, expected: BTreeSet<String>) -> Result<Self> {
+        let publishers = ep
+            .identities
+            .iter()
+            .map(|id| ep.publisher(&key(&ep.run_id, Topic::Hello { node: &id.name })))
+            .collect::<Result<Vec<_>>>()?;
         Ok(Self {
-            publisher: ep.publisher(&key(&ep.run_id, Topic::Hello { node: &ep.name }))?,
+            publishers,
             expected,
             heard: BTreeSet::new(),
             next: Instant::now(),
@@ -435,11 +605,12 @@ impl Hello {
     /// Sends a hello if one is due.
     pub fn tick(&mut self, ep: &Endpoint) -> Result<()> {
         if Instant::now() >= self.next {
-            let s = ep.status();
-            self.publisher
-                .put(encode(&Envelope::new(&ep.run_id, 0, 0, Payload::Status(s))))
-                .wait()
-                .map_err(|e| anyhow!("{}: publish hello: {e}", ep.name))?;
+            for (p, id) in self.publishers.iter().zip(&ep.identities) {
+                let s = id.status();
+                p.put(encode(&Envelope::new(&ep.run_id, 0, 0, Payload::Status(s))))
+                    .wait()
+                    .map_err(|e| anyhow!("{}: publish hello: {e}", id.name))?;
+            }
             self.next = Instant::now() + HELLO_PERIOD;
         }
         Ok(())

@@ -1,3 +1,3 @@
 fn main() -> std::process::ExitCode {
-    std::process::ExitCode::from(zbus::cli::node_main(asesim_nodes::DISCIPLINES, "elastic"))
+    std::process::ExitCode::from(zbus::cli::node_main(asesim_nodes::DISCIPLINES, Some("elastic")))
 }
