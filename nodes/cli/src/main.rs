@@ -7,6 +7,7 @@ mod fcs;
 mod launch;
 mod linearize;
 mod modes;
+mod placement;
 mod router;
 mod spinner;
 mod sweep;
@@ -80,6 +81,12 @@ enum Cmd {
         /// Also record Foxglove channels (3D scene, transforms, log): see docs/foxglove.md.
         #[arg(long)]
         foxglove: bool,
+        /// Where the processes of a distributed run go: `auto` (every process on one
+        /// cpu of those this process may use: measured fastest, docs/distributed.md),
+        /// `none` (left to the scheduler) or a cpu list as taskset takes it (`0`,
+        /// `0,1`, `0-1`) to which every process is confined.
+        #[arg(long, value_name = "LIST|auto|none")]
+        cpus: Option<placement::Cpus>,
     },
     /// Load and check scenario files (every module built, wiring and feedthrough
     /// graph checked) without running them.
@@ -139,6 +146,7 @@ fn run(cli: Cli) -> Result<()> {
             run_id,
             hang_timeout_s,
             foxglove,
+            cpus,
         } => {
             if let Some(x) = realtime {
                 if !(x.is_finite() && x > 0.0) {
@@ -150,6 +158,10 @@ fn run(cli: Cli) -> Result<()> {
                     );
                 }
             }
+            if in_process && cpus.is_some() {
+                bail!("--cpus places the processes of a distributed run; --in-process runs in this process (use taskset)");
+            }
+            let p = placement::Placement::new(&cpus.unwrap_or_default(), 1, "--cpus")?;
             let s = lockstep::Scenario::load(&scenario, asesim_nodes::DISCIPLINES)?;
             let out = out.unwrap_or_else(|| out_dir.join(format!("{}.mcap", s.run().name)));
             let l = launch::Launch {
@@ -160,6 +172,8 @@ fn run(cli: Cli) -> Result<()> {
                 hang_timeout_s,
                 quiet: false,
                 foxglove,
+                plan: p.plan(0),
+                placement: p.describe(),
             };
             let o = if in_process {
                 launch::in_process(&l)?
@@ -205,6 +219,9 @@ fn display(p: &Path) -> String {
 }
 
 fn main() -> ExitCode {
+    // Before any thread: zenoh on one thread (zbus::ZENOH_RUNTIME_DEFAULT), here (the
+    // bench's coordinator and ping, the router) and in every process this one starts.
+    zbus::configure_runtime();
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

@@ -527,6 +527,123 @@ fn steps(run: &RunConfig) -> Result<u64, String> {
 /// Checks the direct-feedthrough graph across nodes for cycles and returns the longest
 /// chain of one-way hops in a stage (the last hop being to the modules that take the
 /// final outputs into their derivatives).
+/// The critical path of one stage when the nodes run in processes: `process[i]` is
+/// the process of node `i` (same value: same process, their exchange is free). Each
+/// edge between processes is one one-way network hop.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CriticalPath {
+    /// The longest chain of one-way network hops in one RK4 stage.
+    pub hops_per_stage: usize,
+    /// That chain, as `node/port` outputs and the reader at its end.
+    pub chain: Vec<String>,
+    /// Every wire that crosses processes: (`src/port`, reader node), sorted.
+    pub crossing: Vec<(String, String)>,
+}
+
+impl Scenario {
+    /// The critical path with the nodes grouped into processes by `process_of` (a
+    /// process label per node name; one process per node gives
+    /// [`Scenario::hops_per_stage`]).
+    pub fn critical_path(&self, process_of: &dyn Fn(&str) -> String) -> CriticalPath {
+        let proc: Vec<String> = self
+            .nodes
+            .iter()
+            .map(|n| process_of(&n.config.name))
+            .collect();
+        let cost = |a: usize, b: usize| usize::from(proc[a] != proc[b]);
+        // Vertices: every output port, with its node.
+        let mut ids = BTreeMap::new();
+        let mut names = Vec::new();
+        let mut node_of = Vec::new();
+        for (ni, n) in self.nodes.iter().enumerate() {
+            for o in &n.outputs {
+                ids.insert((n.config.name.as_str(), o.name.as_str()), names.len());
+                names.push(format!("{}/{}", n.config.name, o.name));
+                node_of.push(ni);
+            }
+        }
+        // preds[v]: outputs that v's feedthrough inputs read; readers[v]: nodes reading v.
+        let mut preds: Vec<Vec<usize>> = vec![Vec::new(); names.len()];
+        let mut readers: Vec<Vec<usize>> = vec![Vec::new(); names.len()];
+        for (ni, n) in self.nodes.iter().enumerate() {
+            for src in &n.sources {
+                if let Some(&s) = ids.get(&(src.node.as_str(), src.port.as_str())) {
+                    readers[s].push(ni);
+                }
+            }
+            for o in &n.outputs {
+                let Some(&d) = ids.get(&(n.config.name.as_str(), o.name.as_str())) else {
+                    continue;
+                };
+                for &p in &o.feedthrough {
+                    if let Some(src) = n.sources.get(p) {
+                        if let Some(&s) = ids.get(&(src.node.as_str(), src.port.as_str())) {
+                            preds[d].push(s);
+                        }
+                    }
+                }
+            }
+        }
+        // The graph is acyclic (checked at load): levels by memoized recursion.
+        fn level(
+            v: usize,
+            preds: &[Vec<usize>],
+            node_of: &[usize],
+            cost: &dyn Fn(usize, usize) -> usize,
+            memo: &mut [Option<(usize, Option<usize>)>],
+            depth: usize,
+        ) -> usize {
+            if let Some((l, _)) = memo[v] {
+                return l;
+            }
+            let mut best = (0, None);
+            if depth <= preds.len() {
+                for &p in &preds[v] {
+                    let l = level(p, preds, node_of, cost, memo, depth + 1)
+                        + cost(node_of[p], node_of[v]);
+                    if best.1.is_none() || l > best.0 {
+                        best = (l, Some(p));
+                    }
+                }
+            }
+            memo[v] = Some(best);
+            best.0
+        }
+        let mut memo = vec![None; names.len()];
+        let mut best: Option<(usize, usize, usize)> = None; // (hops, output, reader)
+        let mut crossing = Vec::new();
+        for v in 0..names.len() {
+            let l = level(v, &preds, &node_of, &cost, &mut memo, 0);
+            for &r in &readers[v] {
+                let c = cost(node_of[v], r);
+                if c > 0 {
+                    crossing.push((names[v].clone(), self.nodes[r].config.name.clone()));
+                }
+                if best.is_none_or(|b| l + c > b.0) {
+                    best = Some((l + c, v, r));
+                }
+            }
+        }
+        crossing.sort();
+        crossing.dedup();
+        let mut chain = Vec::new();
+        if let Some((_, v, r)) = best {
+            let mut at = Some(v);
+            while let Some(x) = at {
+                chain.push(names[x].clone());
+                at = memo[x].and_then(|m| m.1);
+            }
+            chain.reverse();
+            chain.push(self.nodes[r].config.name.clone());
+        }
+        CriticalPath {
+            hops_per_stage: best.map_or(0, |b| b.0),
+            chain,
+            crossing,
+        }
+    }
+}
+
 fn feedthrough_depth(nodes: &[NodeInfo]) -> Result<usize, String> {
     // Vertices: every output port. Edge src -> dst when dst's feedthrough includes an
     // input wired to src.

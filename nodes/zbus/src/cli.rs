@@ -56,6 +56,7 @@ struct NodeCli {
 /// `main` of a node binary: serves the nodes of `discipline` (`None`: of any
 /// discipline, the `asesim-node` host of co-located nodes).
 pub fn node_main(disciplines: &[Discipline], discipline: Option<&str>) -> u8 {
+    crate::configure_runtime();
     let cli = NodeCli::parse();
     let name = format!("{}[{}]", discipline.unwrap_or("node"), cli.node.join("+"));
     report(
@@ -102,6 +103,7 @@ struct RecorderCli {
 
 /// `main` of the recorder binary.
 pub fn recorder_main(disciplines: &[Discipline]) -> u8 {
+    crate::configure_runtime();
     let cli = RecorderCli::parse();
     report(
         "recorder",
@@ -146,6 +148,7 @@ struct ClockCli {
 
 /// `main` of the coordinator binary. Prints the run summary on stdout.
 pub fn clock_main(disciplines: &[Discipline]) -> u8 {
+    crate::configure_runtime();
     let cli = ClockCli::parse();
     report(
         "clock",

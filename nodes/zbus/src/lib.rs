@@ -78,4 +78,4 @@ mod session;
 pub use coordinator::{run_coordinator, CoordinatorOptions, NodeFigures, RunSummary};
 pub use node::{run_node, run_nodes, NodeOptions};
 pub use record::run_recorder;
-pub use session::{Endpoint, Event, Identity, ZenohArgs, COORDINATOR, HEARTBEAT, RECORDER};
+pub use session::{configure_runtime, ZENOH_RUNTIME_DEFAULT, Endpoint, Event, Identity, ZenohArgs, COORDINATOR, HEARTBEAT, RECORDER};

@@ -94,6 +94,24 @@ impl ZenohArgs {
     }
 }
 
+/// zenoh's runtime as every asesim process runs it unless `ZENOH_RUNTIME` says
+/// otherwise: one worker thread, to which every other zenoh runtime (transmit,
+/// network, acceptor, application) is handed over. A lockstep process mostly waits,
+/// and every hand-over between threads is a scheduler wake-up: measured on the
+/// oscillator (BENCHMARKS.md), context switches per step fell from about 75 to 22 and
+/// the step time by 1.6x against zenoh's default of six threads.
+pub const ZENOH_RUNTIME_DEFAULT: &str =
+    "(rx: (worker_threads: 1), tx: (handover: rx), net: (handover: rx), acc: (handover: rx), app: (handover: rx))";
+
+/// Sets `ZENOH_RUNTIME` to [`ZENOH_RUNTIME_DEFAULT`] unless the user has set it. zenoh
+/// reads it once, when it first starts a runtime, so call this first thing in `main`,
+/// before any other thread exists (child processes inherit it).
+pub fn configure_runtime() {
+    if std::env::var_os("ZENOH_RUNTIME").is_none() {
+        std::env::set_var("ZENOH_RUNTIME", ZENOH_RUNTIME_DEFAULT);
+    }
+}
+
 fn json_list(v: &[String]) -> String {
     let items: Vec<String> = v.iter().map(|s| format!("{s:?}")).collect();
     format!("[{}]", items.join(","))
@@ -454,13 +472,18 @@ impl Endpoint {
         Ok(())
     }
 
-    /// A publisher that never drops (lockstep messages must all arrive) and is not
-    /// batched (a lockstep run is a chain of waits: latency is everything).
+    /// A publisher that never drops (lockstep messages must all arrive). Not `express`:
+    /// with zenoh on one thread ([`configure_runtime`]) the transmit task runs when the
+    /// callback that published returns and takes every message of that callback for a
+    /// peer in one write, at once (zenoh batches only under back-pressure, so no message
+    /// waits for company); an express message would take a batch of its own, and a
+    /// callback that published more than the queue's two batches to one peer would wait
+    /// for a transmit task that cannot run until it returns.
     pub fn publisher(&self, k: &str) -> Result<zenoh::pubsub::Publisher<'static>> {
         self.session
             .declare_publisher(k.to_owned())
             .congestion_control(CongestionControl::Block)
-            .express(true)
+            .express(false)
             .wait()
             .map_err(|e| self.zerr(&format!("declare publisher {k}"), e))
     }
