@@ -479,9 +479,19 @@ impl Endpoint {
     /// waits for company); an express message would take a batch of its own, and a
     /// callback that published more than the queue's two batches to one peer would wait
     /// for a transmit task that cannot run until it returns.
+    ///
+    /// The key is declared to zenoh first (`declare_keyexpr`): the wire then carries a
+    /// numeric id, and both ends keep the key's routes in their tables instead of
+    /// matching it against every subscription for each message (measured: that
+    /// matching was the largest zenoh cost of the F-16 run's profile).
     pub fn publisher(&self, k: &str) -> Result<zenoh::pubsub::Publisher<'static>> {
+        let ke = self
+            .session
+            .declare_keyexpr(k.to_owned())
+            .wait()
+            .map_err(|e| self.zerr(&format!("declare key {k}"), e))?;
         self.session
-            .declare_publisher(k.to_owned())
+            .declare_publisher(ke)
             .congestion_control(CongestionControl::Block)
             .express(false)
             .wait()
