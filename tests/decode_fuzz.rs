@@ -160,6 +160,19 @@ fn check(b: &[u8], c: &mut Counts) {
                 b,
                 "accepted bytes do not re-encode to themselves: {env:?}"
             );
+            // The nodes' in-place decoder agrees, and refuses the same bytes on
+            // another run's key.
+            let s = msgs::decode_stamped(b, &env.run_id)
+                .unwrap_or_else(|e| panic!("decode_stamped refused {b:02x?}: {e}"));
+            // (compared as bytes: a NaN payload is not equal to itself)
+            let mut again = Vec::new();
+            msgs::encode_into(&env.run_id, s.step, s.stage, &s.payload, &mut again);
+            assert_eq!(again, b, "decode_stamped differs from decode on {b:02x?}");
+            let other = format!("{}-other", env.run_id);
+            assert!(matches!(
+                msgs::decode_stamped(b, &other),
+                Err(CodecError::ForeignRun { .. })
+            ));
             c.accepted += 1;
         }
         Err(CodecError::TooShort(n)) => {
@@ -180,8 +193,13 @@ fn check(b: &[u8], c: &mut Counts) {
         }
         Err(CodecError::Malformed(m)) => {
             assert!(!m.is_empty());
+            assert!(
+                matches!(msgs::decode_stamped(b, "r"), Err(CodecError::Malformed(_))),
+                "decode_stamped accepted what decode refused: {b:02x?}"
+            );
             c.malformed += 1;
         }
+        Err(e @ CodecError::ForeignRun { .. }) => panic!("decode checks no run id, yet: {e}"),
     }
 }
 

@@ -12,6 +12,12 @@ if ! command -v ip >/dev/null 2>&1; then
     fi
 fi
 python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ignore -r tests/requirements.txt
+# The official Foxglove schemas (npm), for the tests that validate recordings against
+# them: installed once here, not by several tests at once (concurrent `npm ci` into one
+# folder corrupts it).
+if [ ! -f tests/foxglove/node_modules/@foxglove/schemas/package.json ]; then
+    npm ci --no-audit --no-fund --silent --prefix tests/foxglove
+fi
 cargo build --release --workspace --bins
 cargo test --release --workspace
 python3 tests/e2e_mcap.py
