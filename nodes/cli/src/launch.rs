@@ -24,6 +24,10 @@ pub struct Launch {
     pub quiet: bool,
     /// Write the Foxglove channels too.
     pub foxglove: bool,
+    /// Which cpus each process of a distributed run goes on.
+    pub plan: crate::placement::Plan,
+    /// The placement in one line, printed at a distributed run's start unless quiet.
+    pub placement: String,
 }
 
 /// The result of a run.
@@ -91,9 +95,13 @@ pub fn distributed(l: &Launch) -> Result<Outcome> {
         signal_hook::flag::register(sig, Arc::clone(&interrupted))?;
     }
 
+    if !l.quiet {
+        println!("{}", l.placement);
+    }
     let mut procs: Vec<Proc> = Vec::new();
-    let mut spawn = |name: String, mut c: Command| -> Result<()> {
-        let child = c.spawn().with_context(|| format!("cannot start {name}"))?;
+    let mut spawn = |name: String, mut c: Command, cpus: &Option<Vec<usize>>| -> Result<()> {
+        let child = crate::placement::spawn(&mut c, cpus.as_deref())
+            .with_context(|| format!("cannot start {name}"))?;
         procs.push(Proc {
             name,
             child,
@@ -117,7 +125,7 @@ pub fn distributed(l: &Launch) -> Result<Outcome> {
             // The clock prints the run's summary; a quiet caller (a sweep) has its own.
             c.stdout(std::process::Stdio::null());
         }
-        spawn("clock".into(), c)?;
+        spawn("clock".into(), c, &l.plan.clock)?;
         let mut c = Command::new(bins.join("asesim-recorder"));
         common(&mut c);
         peer(&mut c);
@@ -125,13 +133,13 @@ pub fn distributed(l: &Launch) -> Result<Outcome> {
         if l.foxglove {
             c.arg("--foxglove");
         }
-        spawn("recorder".into(), c)?;
+        spawn("recorder".into(), c, &l.plan.recorder)?;
         for n in &s.nodes {
             let mut c = Command::new(bins.join(n.discipline.binary));
             common(&mut c);
             peer(&mut c);
             c.args(["--node", &n.config.name]);
-            spawn(n.config.name.clone(), c)?;
+            spawn(n.config.name.clone(), c, &l.plan.nodes)?;
         }
         Ok(())
     })();
@@ -234,6 +242,7 @@ pub fn in_process(l: &Launch) -> Result<Outcome> {
         wall,
         nodes: Vec::new(),
         hops_per_stage: s.hops_per_stage,
+        processes: Vec::new(),
     };
     if !l.quiet {
         print!("{}", summary.render());

@@ -1,0 +1,525 @@
+//! CPU placement of the processes of one distributed run on this host (`--cpus`).
+//!
+//! A lockstep run is a chain of waits: a node computes, publishes, and sleeps until the
+//! next input arrives. On a small VM an idle vCPU halts, and waking it from the other
+//! costs tens of microseconds per hop, more than the computation of most stages; two
+//! processes on one vCPU hand over without that wake-up. So by default (`auto`) every
+//! process of one run goes on one cpu of the allowed set (measured: docs/distributed.md,
+//! "CPU placement"); several runs at once (a sweep's `--threads N`) each get their own.
+//!
+//! Mechanism: a child inherits the cpu mask of the thread that spawns it, so the
+//! spawning thread confines itself to the process's cpus right before `spawn` and
+//! restores its own mask right after ([`spawn`]). That is per thread (sweep points are
+//! launched from worker threads), needs no unsafe `pre_exec` and no external `taskset`
+//! (util-linux), and the child's pid is the program's own from the start.
+
+use anyhow::{bail, Context, Result};
+use nix::sched::{sched_getaffinity, sched_setaffinity, CpuSet};
+use nix::unistd::Pid;
+use std::fmt;
+use std::process::{Child, Command};
+use std::str::FromStr;
+use std::sync::Mutex;
+
+/// What `--cpus` asks for.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub enum Cpus {
+    /// The measured rule ([`auto_plan`]).
+    #[default]
+    Auto,
+    /// Left to the scheduler.
+    None,
+    /// Every process of the run confined to these cpus (sorted, no duplicates).
+    List(Vec<usize>),
+}
+
+/// The largest cpu number + 1 that the affinity calls take.
+pub const MAX_CPUS: usize = CpuSet::count();
+
+impl FromStr for Cpus {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.trim() {
+            "auto" => Ok(Cpus::Auto),
+            "none" => Ok(Cpus::None),
+            t => parse_list(t).map(Cpus::List),
+        }
+    }
+}
+
+impl fmt::Display for Cpus {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Cpus::Auto => f.write_str("auto"),
+            Cpus::None => f.write_str("none"),
+            Cpus::List(l) => f.write_str(&format_list(l)),
+        }
+    }
+}
+
+/// A cpu list in taskset's `-c` syntax: comma-separated cpus and ranges, a range with an
+/// optional stride (`0`, `0,1`, `0-3`, `0-7:2`, `1,4-5`). Sorted, duplicates removed.
+pub fn parse_list(s: &str) -> Result<Vec<usize>, String> {
+    let what = "expected auto, none or a cpu list such as 0, 0,1 or 0-1";
+    if s.trim().is_empty() {
+        return Err(format!("empty cpu list: {what}"));
+    }
+    let num = |x: &str| -> Result<usize, String> {
+        let x = x.trim();
+        let n: usize = x
+            .parse()
+            .map_err(|_| format!("'{x}' in '{s}' is not a cpu number: {what}"))?;
+        if n >= MAX_CPUS {
+            return Err(format!(
+                "cpu {n} in '{s}': cpus are numbered 0 to {}",
+                MAX_CPUS - 1
+            ));
+        }
+        Ok(n)
+    };
+    let mut out = Vec::new();
+    for item in s.split(',') {
+        if item.trim().is_empty() {
+            return Err(format!("empty item in cpu list '{s}': {what}"));
+        }
+        let (range, stride) = match item.split_once(':') {
+            Some((r, st)) => {
+                let st = st.trim();
+                let k: usize =
+                    st.parse().ok().filter(|&k| k > 0).ok_or_else(|| {
+                        format!("stride '{st}' in '{s}': expected a positive number")
+                    })?;
+                (r, k)
+            }
+            None => (item, 1),
+        };
+        match range.split_once('-') {
+            Some((a, b)) => {
+                let (a, b) = (num(a)?, num(b)?);
+                if b < a {
+                    return Err(format!(
+                        "range '{}' in '{s}' ends before it starts",
+                        range.trim()
+                    ));
+                }
+                out.extend((a..=b).step_by(stride));
+            }
+            None if stride != 1 => {
+                return Err(format!(
+                    "stride in '{}' of '{s}' needs a range (a-b:stride)",
+                    item.trim()
+                ));
+            }
+            None => out.push(num(range)?),
+        }
+    }
+    out.sort_unstable();
+    out.dedup();
+    Ok(out)
+}
+
+/// A sorted cpu list in the short form (`0-3,6`).
+pub fn format_list(cpus: &[usize]) -> String {
+    let mut parts: Vec<String> = Vec::new();
+    let mut i = 0;
+    while i < cpus.len() {
+        let mut j = i;
+        while j + 1 < cpus.len() && cpus[j + 1] == cpus[j] + 1 {
+            j += 1;
+        }
+        parts.push(if j == i {
+            cpus[i].to_string()
+        } else {
+            format!("{}-{}", cpus[i], cpus[j])
+        });
+        i = j + 1;
+    }
+    parts.join(",")
+}
+
+/// Where the processes of one run go: `None` leaves a process to the scheduler (it
+/// inherits the launcher's mask).
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct Plan {
+    pub clock: Option<Vec<usize>>,
+    pub recorder: Option<Vec<usize>>,
+    pub nodes: Option<Vec<usize>>,
+}
+
+impl Plan {
+    fn all(cpus: Option<Vec<usize>>) -> Self {
+        Plan {
+            clock: cpus.clone(),
+            recorder: cpus.clone(),
+            nodes: cpus,
+        }
+    }
+
+    /// In words, e.g. "every process on cpu 0".
+    pub fn describe(&self) -> String {
+        let on = |c: &Option<Vec<usize>>| match c {
+            None => "left to the scheduler".to_owned(),
+            Some(l) if l.len() == 1 => format!("on cpu {}", l[0]),
+            Some(l) => format!("on cpus {}", format_list(l)),
+        };
+        if self.clock == self.nodes && self.recorder == self.nodes {
+            return match &self.nodes {
+                None => "left to the scheduler".to_owned(),
+                n => format!("every process {}", on(n)),
+            };
+        }
+        if self.clock == self.nodes {
+            return format!(
+                "nodes and coordinator {}, recorder {}",
+                on(&self.nodes),
+                on(&self.recorder)
+            );
+        }
+        format!(
+            "nodes {}, coordinator {}, recorder {}",
+            on(&self.nodes),
+            on(&self.clock),
+            on(&self.recorder)
+        )
+    }
+}
+
+/// The rule behind `auto`, as a pure function: `allowed` is the process's allowed cpus
+/// (sorted), `concurrent` how many runs go at once on this host (a sweep's threads),
+/// `slot` which of them this is (0-based, below `concurrent`).
+///
+/// Every process of run `slot` goes on cpu `allowed[slot mod n]`: the coordinator, the
+/// recorder and every node on one cpu, so that no hand-over in the run wakes another
+/// cpu (measured: docs/distributed.md, "CPU placement"), and runs at once on distinct
+/// cpus while there are enough. With one allowed cpu there is nothing to choose.
+pub fn auto_plan(allowed: &[usize], concurrent: usize, slot: usize) -> Plan {
+    let _ = concurrent;
+    if allowed.len() < 2 {
+        return Plan::default();
+    }
+    let cpu = allowed[slot % allowed.len()];
+    Plan::all(Some(vec![cpu]))
+}
+
+/// The placement of the runs of one command (one run, or a sweep's points), resolved
+/// against this process's allowed cpus.
+#[derive(Debug)]
+pub struct Placement {
+    cpus: Cpus,
+    allowed: Vec<usize>,
+    concurrent: usize,
+    /// Which slots are taken by runs going now (a sweep's points).
+    slots: Mutex<Vec<bool>>,
+}
+
+impl Placement {
+    /// Checks `cpus` against the allowed set of the calling thread (what this process
+    /// was started with, e.g. under `taskset`, or its cgroup's cpuset). `option` names
+    /// the option in errors.
+    pub fn new(cpus: &Cpus, concurrent: usize, option: &str) -> Result<Self> {
+        let allowed = if *cpus == Cpus::None {
+            Vec::new()
+        } else {
+            allowed_cpus()?
+        };
+        Self::with_allowed(cpus, allowed, concurrent, option)
+    }
+
+    /// [`Placement::new`] with a given allowed set (tests).
+    pub fn with_allowed(
+        cpus: &Cpus,
+        allowed: Vec<usize>,
+        concurrent: usize,
+        option: &str,
+    ) -> Result<Self> {
+        if let Cpus::List(l) = cpus {
+            let outside: Vec<usize> = l.iter().copied().filter(|c| !allowed.contains(c)).collect();
+            if !outside.is_empty() {
+                bail!(
+                    "{option} {}: {} {} not among the cpus this process may use ({})",
+                    format_list(l),
+                    if outside.len() == 1 { "cpu" } else { "cpus" },
+                    format_list(&outside),
+                    format_list(&allowed)
+                );
+            }
+        }
+        let concurrent = concurrent.max(1);
+        Ok(Self {
+            cpus: cpus.clone(),
+            allowed,
+            concurrent,
+            slots: Mutex::new(vec![false; concurrent]),
+        })
+    }
+
+    /// The plan of the run in `slot`.
+    pub fn plan(&self, slot: usize) -> Plan {
+        match &self.cpus {
+            Cpus::None => Plan::default(),
+            Cpus::List(l) => Plan::all(Some(l.clone())),
+            Cpus::Auto => auto_plan(&self.allowed, self.concurrent, slot),
+        }
+    }
+
+    /// The one line printed at a run's start.
+    pub fn describe(&self) -> String {
+        let allowed = format_list(&self.allowed);
+        match &self.cpus {
+            Cpus::None => "placement: none -> left to the scheduler".to_owned(),
+            Cpus::List(_) => format!("placement: {} -> {}", self.cpus, self.plan(0).describe()),
+            Cpus::Auto if self.allowed.len() < 2 => {
+                format!("placement: auto -> left to the scheduler (one cpu allowed: {allowed})")
+            }
+            Cpus::Auto if self.concurrent > 1 => {
+                let n = self.allowed.len();
+                format!(
+                    "placement: auto -> each of {} runs at once on one cpu of {allowed} (run i on the (i mod {n})-th), every process of a run on its cpu",
+                    self.concurrent
+                )
+            }
+            Cpus::Auto => format!(
+                "placement: auto -> {} (allowed: {allowed})",
+                self.plan(0).describe()
+            ),
+        }
+    }
+
+    /// Takes the lowest free slot for a run starting now; the slot is free again when
+    /// the returned guard drops. Runs at once thus get distinct slots.
+    pub fn take_slot(&self) -> Slot<'_> {
+        let mut s = self.slots.lock().unwrap_or_else(|p| p.into_inner());
+        let i = match s.iter().position(|t| !t) {
+            Some(i) => i,
+            None => {
+                s.push(false);
+                s.len() - 1
+            }
+        };
+        s[i] = true;
+        Slot {
+            owner: self,
+            index: i,
+        }
+    }
+}
+
+/// A slot taken by a run that is going (see [`Placement::take_slot`]).
+#[derive(Debug)]
+pub struct Slot<'a> {
+    owner: &'a Placement,
+    pub index: usize,
+}
+
+impl Drop for Slot<'_> {
+    fn drop(&mut self) {
+        let mut s = self.owner.slots.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(t) = s.get_mut(self.index) {
+            *t = false;
+        }
+    }
+}
+
+fn to_list(set: &CpuSet) -> Vec<usize> {
+    (0..MAX_CPUS)
+        .filter(|&c| set.is_set(c).unwrap_or(false))
+        .collect()
+}
+
+fn to_set(cpus: &[usize]) -> Result<CpuSet> {
+    let mut set = CpuSet::new();
+    for &c in cpus {
+        set.set(c)
+            .with_context(|| format!("cpu {c}: cpus are numbered 0 to {}", MAX_CPUS - 1))?;
+    }
+    Ok(set)
+}
+
+/// The cpus the calling thread may run on.
+pub fn allowed_cpus() -> Result<Vec<usize>> {
+    let set =
+        sched_getaffinity(Pid::from_raw(0)).context("cannot read this process's cpu affinity")?;
+    Ok(to_list(&set))
+}
+
+/// Spawns `c` confined to `cpus` (`None`: with the launcher's own mask). The calling
+/// thread takes the mask for the moment of the spawn, which the child inherits, and
+/// gets its own back afterwards, whether the spawn worked or not.
+pub fn spawn(c: &mut Command, cpus: Option<&[usize]>) -> Result<Child> {
+    let Some(cpus) = cpus else {
+        return Ok(c.spawn()?);
+    };
+    let me = Pid::from_raw(0);
+    let own = sched_getaffinity(me).context("cannot read this thread's cpu affinity")?;
+    sched_setaffinity(me, &to_set(cpus)?)
+        .with_context(|| format!("cannot confine a process to cpus {}", format_list(cpus)))?;
+    let child = c.spawn();
+    sched_setaffinity(me, &own).context("cannot restore this thread's cpu affinity")?;
+    Ok(child?)
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lists_in_taskset_syntax() {
+        assert_eq!(parse_list("0").unwrap(), vec![0]);
+        assert_eq!(parse_list("0,1").unwrap(), vec![0, 1]);
+        assert_eq!(parse_list("0-1").unwrap(), vec![0, 1]);
+        assert_eq!(parse_list("1,0").unwrap(), vec![0, 1]);
+        assert_eq!(parse_list("3, 1-2 ,1").unwrap(), vec![1, 2, 3]);
+        assert_eq!(parse_list("0-7:2").unwrap(), vec![0, 2, 4, 6]);
+        assert_eq!(parse_list("1,4-5").unwrap(), vec![1, 4, 5]);
+        assert_eq!(parse_list("5-5").unwrap(), vec![5]);
+        assert_eq!("auto".parse::<Cpus>().unwrap(), Cpus::Auto);
+        assert_eq!("none".parse::<Cpus>().unwrap(), Cpus::None);
+        assert_eq!("0-1".parse::<Cpus>().unwrap(), Cpus::List(vec![0, 1]));
+    }
+
+    #[test]
+    fn bad_lists_say_what_is_wrong() {
+        for (bad, says) in [
+            ("", "empty cpu list"),
+            ("  ", "empty cpu list"),
+            ("0,", "empty item"),
+            (",1", "empty item"),
+            ("a", "'a' in 'a' is not a cpu number"),
+            ("0x3", "not a cpu number"),
+            ("-1", "'' in '-1' is not a cpu number"),
+            ("2-1", "ends before it starts"),
+            ("0-", "not a cpu number"),
+            ("1-3:0", "stride '0'"),
+            ("1-3:x", "stride 'x'"),
+            ("4:2", "needs a range"),
+            ("99999", "cpus are numbered 0 to"),
+            ("Auto", "expected auto, none or a cpu list"),
+        ] {
+            let e = bad.parse::<Cpus>().unwrap_err();
+            assert!(e.contains(says), "{bad:?}: {e}");
+        }
+    }
+
+    #[test]
+    fn lists_print_short() {
+        assert_eq!(format_list(&[0]), "0");
+        assert_eq!(format_list(&[0, 1]), "0-1");
+        assert_eq!(format_list(&[0, 1, 2, 5, 7, 8]), "0-2,5,7-8");
+        assert_eq!(format_list(&[]), "");
+        assert_eq!(Cpus::List(vec![0, 1, 3]).to_string(), "0-1,3");
+    }
+
+    #[test]
+    fn auto_puts_a_run_on_one_cpu_and_runs_at_once_apart() {
+        let one = |c: usize| Plan::all(Some(vec![c]));
+        // One run, two cpus: everything on the first.
+        assert_eq!(auto_plan(&[0, 1], 1, 0), one(0));
+        // Started under `taskset -c 1` or `-c 2-3`: the allowed set is what counts.
+        assert_eq!(auto_plan(&[1], 1, 0), Plan::default());
+        assert_eq!(auto_plan(&[2, 3], 1, 0), one(2));
+        // A sweep, two points at once on two cpus: one each.
+        assert_eq!(auto_plan(&[0, 1], 2, 0), one(0));
+        assert_eq!(auto_plan(&[0, 1], 2, 1), one(1));
+        // More points than cpus: point i on the (i mod n)-th.
+        assert_eq!(auto_plan(&[0, 1], 3, 2), one(0));
+        assert_eq!(auto_plan(&[4, 6, 7], 4, 3), one(4));
+        assert_eq!(auto_plan(&[4, 6, 7], 4, 2), one(7));
+        // One cpu: nothing to choose, left alone.
+        assert_eq!(auto_plan(&[0], 4, 3), Plan::default());
+        assert_eq!(auto_plan(&[], 1, 0), Plan::default());
+    }
+
+    #[test]
+    fn a_list_is_checked_against_the_allowed_cpus() {
+        let e = Placement::with_allowed(&Cpus::List(vec![1, 2, 3]), vec![0, 1], 1, "--cpus")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "--cpus 1-3: cpus 2-3 not among the cpus this process may use (0-1)"
+        );
+        let e = Placement::with_allowed(&Cpus::List(vec![0]), vec![1], 1, "--cpus")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "--cpus 0: cpu 0 not among the cpus this process may use (1)"
+        );
+        let p = Placement::with_allowed(&Cpus::List(vec![1]), vec![0, 1], 1, "--cpus").unwrap();
+        assert_eq!(p.plan(0), Plan::all(Some(vec![1])));
+        assert_eq!(p.describe(), "placement: 1 -> every process on cpu 1");
+    }
+
+    #[test]
+    fn placements_describe_themselves_in_one_line() {
+        let p = |c: Cpus, allowed: Vec<usize>, n| {
+            Placement::with_allowed(&c, allowed, n, "--cpus").unwrap()
+        };
+        assert_eq!(
+            p(Cpus::Auto, vec![0, 1], 1).describe(),
+            "placement: auto -> every process on cpu 0 (allowed: 0-1)"
+        );
+        assert_eq!(
+            p(Cpus::Auto, vec![3], 1).describe(),
+            "placement: auto -> left to the scheduler (one cpu allowed: 3)"
+        );
+        assert_eq!(
+            p(Cpus::None, vec![], 1).describe(),
+            "placement: none -> left to the scheduler"
+        );
+        assert_eq!(
+            p(Cpus::List(vec![0, 1]), vec![0, 1], 1).describe(),
+            "placement: 0-1 -> every process on cpus 0-1"
+        );
+        assert!(p(Cpus::Auto, vec![0, 1], 2)
+            .describe()
+            .contains("each of 2 runs at once"));
+        let mixed = Plan {
+            clock: Some(vec![0]),
+            recorder: Some(vec![1]),
+            nodes: Some(vec![0]),
+        };
+        assert_eq!(
+            mixed.describe(),
+            "nodes and coordinator on cpu 0, recorder on cpu 1"
+        );
+    }
+
+    #[test]
+    fn runs_at_once_take_distinct_slots() {
+        let p = Placement::with_allowed(&Cpus::Auto, vec![0, 1], 2, "--cpus").unwrap();
+        let a = p.take_slot();
+        let b = p.take_slot();
+        assert_eq!((a.index, b.index), (0, 1));
+        assert_eq!(p.plan(a.index), Plan::all(Some(vec![0])));
+        assert_eq!(p.plan(b.index), Plan::all(Some(vec![1])));
+        drop(a);
+        // The next run takes the slot the finished one freed, not a third.
+        let c = p.take_slot();
+        assert_eq!(c.index, 0);
+        // More runs than slots (never with the sweep's fixed threads): one more slot.
+        let d = p.take_slot();
+        assert_eq!(d.index, 2);
+    }
+
+    #[test]
+    fn spawn_confines_the_child_and_restores_the_thread() {
+        let allowed = allowed_cpus().unwrap();
+        let own_before = allowed_cpus().unwrap();
+        let first = allowed[0];
+        let mut c = Command::new("grep");
+        c.args(["Cpus_allowed_list", "/proc/self/status"])
+            .stdout(std::process::Stdio::piped());
+        let child = spawn(&mut c, Some(&[first])).unwrap();
+        let out = child.wait_with_output().unwrap();
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert_eq!(
+            text.split_whitespace().last(),
+            Some(first.to_string().as_str()),
+            "{text}"
+        );
+        assert_eq!(allowed_cpus().unwrap(), own_before);
+    }
+}
