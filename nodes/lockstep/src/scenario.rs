@@ -230,8 +230,8 @@ pub struct Scenario {
     pub nodes: Vec<NodeInfo>,
     /// The last step: steps 0..=last_step are evaluated (the last for outputs only).
     pub last_step: u64,
-    /// Longest chain of one-way network hops in one RK4 stage; a step's critical path
-    /// is 4 times this.
+    /// Longest chain of one-way network hops in one RK4 stage with one process per
+    /// node ([`Scenario::critical_path`]); a step's critical path is 4 times this.
     pub hops_per_stage: usize,
 }
 
@@ -417,7 +417,8 @@ impl Scenario {
             nodes[i].sources = sources;
         }
 
-        let hops_per_stage = feedthrough_depth(&nodes).map_err(|m| err("node".into(), m))?;
+        // Checks the graph for cycles; the critical path proper is computed below.
+        feedthrough_depth(&nodes).map_err(|m| err("node".into(), m))?;
         if let Some(d) = &run.stop_on_divergence {
             // The watched channel must be one of the run's outputs (its field is
             // checked against the first recorded value).
@@ -441,14 +442,16 @@ impl Scenario {
                 ));
             }
         }
-        Ok(Self {
+        let mut s = Self {
             path: path.to_owned(),
             text,
             file,
             nodes,
             last_step,
-            hops_per_stage,
-        })
+            hops_per_stage: 0,
+        };
+        s.hops_per_stage = s.critical_path(&|n| n.to_owned()).hops_per_stage;
+        Ok(s)
     }
 
     pub fn run(&self) -> &RunConfig {
@@ -584,12 +587,20 @@ impl Scenario {
                 }
             }
         }
+        // A node with no inputs at all (a pilot's commands, a gust) computes ahead of
+        // the others: its messages are there before a stage needs them, so no chain
+        // runs through its wires.
+        let free: Vec<bool> = node_of
+            .iter()
+            .map(|&n| self.nodes[n].sources.is_empty())
+            .collect();
+        let cost = |v: usize, a: usize, b: usize| if free[v] { 0 } else { cost(a, b) };
         // The graph is acyclic (checked at load): levels by memoized recursion.
         fn level(
             v: usize,
             preds: &[Vec<usize>],
             node_of: &[usize],
-            cost: &dyn Fn(usize, usize) -> usize,
+            cost: &dyn Fn(usize, usize, usize) -> usize,
             memo: &mut [Option<(usize, Option<usize>)>],
             depth: usize,
         ) -> usize {
@@ -600,7 +611,7 @@ impl Scenario {
             if depth <= preds.len() {
                 for &p in &preds[v] {
                     let l = level(p, preds, node_of, cost, memo, depth + 1)
-                        + cost(node_of[p], node_of[v]);
+                        + cost(p, node_of[p], node_of[v]);
                     if best.1.is_none() || l > best.0 {
                         best = (l, Some(p));
                     }
@@ -615,10 +626,10 @@ impl Scenario {
         for v in 0..names.len() {
             let l = level(v, &preds, &node_of, &cost, &mut memo, 0);
             for &r in &readers[v] {
-                let c = cost(node_of[v], r);
-                if c > 0 {
+                if proc[node_of[v]] != proc[r] {
                     crossing.push((names[v].clone(), self.nodes[r].config.name.clone()));
                 }
+                let c = cost(v, node_of[v], r);
                 if best.is_none_or(|b| l + c > b.0) {
                     best = Some((l + c, v, r));
                 }
@@ -634,6 +645,15 @@ impl Scenario {
                 at = memo[x].and_then(|m| m.1);
             }
             chain.reverse();
+            // Wires of input-free nodes cost nothing: the chain starts after them.
+            while chain.len() > 1
+                && ids
+                    .iter()
+                    .find(|(_, &i)| names[i] == chain[0])
+                    .is_some_and(|(_, &i)| free[i])
+            {
+                chain.remove(0);
+            }
             chain.push(self.nodes[r].config.name.clone());
         }
         CriticalPath {

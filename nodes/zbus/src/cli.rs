@@ -142,6 +142,10 @@ struct ClockCli {
     /// Run without a recorder.
     #[arg(long)]
     no_recorder: bool,
+    /// Nodes that run together in one process (repeatable, `a,b,c`): for the
+    /// summary's critical path and the wires that cross processes.
+    #[arg(long, value_name = "NODE,NODE,...")]
+    colocate: Vec<String>,
     #[command(flatten)]
     run: RunArgs,
 }
@@ -172,6 +176,11 @@ pub fn clock_main(disciplines: &[Discipline]) -> u8 {
                 join_timeout: Duration::from_secs_f64(cli.join_timeout_s),
                 hang_timeout: Duration::from_secs_f64(cli.hang_timeout_s),
                 recorder: !cli.no_recorder,
+                colocate: cli
+                    .colocate
+                    .iter()
+                    .map(|g| g.split(',').map(|n| n.trim().to_owned()).collect())
+                    .collect(),
             };
             let summary = run_coordinator(&s, &id, &cli.run.zenoh, &opts)?;
             print!("{}", summary.render());

@@ -9,6 +9,50 @@ use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 use zenoh::Wait;
 
+/// The process a node runs in: its group's nodes joined by `+`, or its own name.
+pub fn process_label(groups: &[Vec<String>], node: &str) -> String {
+    groups
+        .iter()
+        .find(|g| g.iter().any(|n| n == node))
+        .map_or_else(|| node.to_owned(), |g| g.join("+"))
+}
+
+/// What the summary of a grouped run says about its processes: the wires that cross
+/// them and the critical path that remains.
+pub fn describe_processes(s: &Scenario, groups: &[Vec<String>]) -> String {
+    let cp = s.critical_path(&|n| process_label(groups, n));
+    let mut procs: Vec<String> = s
+        .nodes
+        .iter()
+        .map(|n| process_label(groups, &n.config.name))
+        .collect();
+    procs.dedup();
+    let mut seen = Vec::new();
+    procs.retain(|p| {
+        let new = !seen.contains(p);
+        seen.push(p.clone());
+        new
+    });
+    let wires: Vec<String> = cp
+        .crossing
+        .iter()
+        .map(|(src, dst)| format!("{src} -> {dst}"))
+        .collect();
+    format!(
+        "processes: {} ({}); wires across processes: {}; critical path {} hops/stage, {} per step{}\n",
+        procs.len(),
+        procs.join(", "),
+        if wires.is_empty() { "none".to_owned() } else { wires.join(", ") },
+        cp.hops_per_stage,
+        4 * cp.hops_per_stage,
+        if cp.hops_per_stage > 0 {
+            format!(" ({})", cp.chain.join(" -> "))
+        } else {
+            String::new()
+        }
+    )
+}
+
 /// How the coordinator runs a scenario.
 #[derive(Debug, Clone)]
 pub struct CoordinatorOptions {
@@ -20,6 +64,8 @@ pub struct CoordinatorOptions {
     pub hang_timeout: Duration,
     /// Whether a recorder takes part (and must be waited for).
     pub recorder: bool,
+    /// Nodes that run together in one process (for the summary's critical path).
+    pub colocate: Vec<Vec<String>>,
 }
 
 impl Default for CoordinatorOptions {
@@ -29,6 +75,7 @@ impl Default for CoordinatorOptions {
             join_timeout: Duration::from_secs(60),
             hang_timeout: Duration::from_millis(1500),
             recorder: true,
+            colocate: Vec::new(),
         }
     }
 }
@@ -52,6 +99,9 @@ pub struct RunSummary {
     /// Each process's figures (`HopFigures`), where it sent them: the recorder's and
     /// one per node process (a co-located group's under its nodes joined by `+`).
     pub processes: Vec<HopFigures>,
+    /// The processes, the wires that cross them and the critical path
+    /// ([`describe_processes`]); empty for an in-process run.
+    pub layout: String,
 }
 
 impl RunSummary {
@@ -71,6 +121,7 @@ impl RunSummary {
             self.wall.as_secs_f64() * 1e6 / self.steps.max(1) as f64,
             4 * self.hops_per_stage
         );
+        s.push_str(&self.layout);
         if self.nodes.is_empty() {
             return s;
         }
@@ -229,6 +280,12 @@ fn figures(seen: &BTreeMap<String, Seen>) -> Vec<NodeFigures> {
         .collect()
 }
 
+fn hops(scenario: &Scenario, opts: &CoordinatorOptions) -> usize {
+    scenario
+        .critical_path(&|n| process_label(&opts.colocate, n))
+        .hops_per_stage
+}
+
 /// The processes' figures, in participant order.
 fn processes(seen: &BTreeMap<String, Seen>) -> Vec<HopFigures> {
     seen.values().filter_map(|s| s.hop.clone()).collect()
@@ -381,8 +438,9 @@ fn coordinate(
                         sim_time_s: steps as f64 * dt,
                         wall: t0.elapsed(),
                         nodes: figures(seen),
-                        hops_per_stage: scenario.hops_per_stage,
+                        hops_per_stage: hops(scenario, opts),
                         processes: processes(seen),
+                        layout: describe_processes(scenario, &opts.colocate),
                     });
                 }
             }
@@ -422,8 +480,9 @@ fn coordinate(
                 sim_time_s: last_step as f64 * dt,
                 wall,
                 nodes: figures(seen),
-                hops_per_stage: scenario.hops_per_stage,
+                hops_per_stage: hops(scenario, opts),
                 processes: processes(seen),
+                layout: describe_processes(scenario, &opts.colocate),
             });
         }
     }
