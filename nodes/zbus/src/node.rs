@@ -183,9 +183,8 @@ pub fn run_nodes(
     }
     for ((node, port), route) in external {
         let core = Arc::clone(&core);
-        let k = key(run_id, Topic::PortData { node: &node, port: &port });
         let what = format!("message on {node}/{port}");
-        ep.subscribe_callback(&k, move |s| {
+        let callback = Arc::new(move |s: zenoh::sample::Sample| {
             let sent_ns = s.attachment().and_then(|a| {
                 let b = a.to_bytes();
                 <[u8; 8]>::try_from(&b[..]).ok().map(u64::from_le_bytes)
@@ -194,7 +193,23 @@ pub fn run_nodes(
             if let Ok(mut c) = core.lock() {
                 c.on_data(&route, &bytes, sent_ns, &what);
             }
-        })?;
+        });
+        // One subscriber per stage key rather than one on `.../{port}/*`: zenoh keeps
+        // the routes of a key it has a resource for, and matches a key it has none
+        // for against every subscription for each message (the largest zenoh cost in
+        // the profile of a 7-node run before this).
+        for stage in 1..=4u8 {
+            let k = key(
+                run_id,
+                Topic::Data {
+                    node: &node,
+                    port: &port,
+                    stage,
+                },
+            );
+            let cb = Arc::clone(&callback);
+            ep.subscribe_callback(&k, move |s| cb(s))?;
+        }
     }
     ep.subscribe_control()?;
     ep.watch_alive(Some(COORDINATOR))?;

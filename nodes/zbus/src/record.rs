@@ -29,7 +29,12 @@ pub fn run_recorder(
     let mut ep = Endpoint::open(z, run_id, RECORDER)?;
     // Stage 1 only (the step boundaries it records) unless the scenario records every
     // stage: zenoh then never delivers it stages 2-4.
-    ep.subscribe_recorded_data(scenario.file.record.stages)?;
+    let channels: Vec<(String, String)> = scenario
+        .nodes
+        .iter()
+        .flat_map(|n| n.outputs.iter().map(|o| (n.config.name.clone(), o.name.clone())))
+        .collect();
+    ep.subscribe_recorded_data(&channels, scenario.file.record.stages)?;
     ep.subscribe_control()?;
     // Every participant's token: the coordinator's (the run is over when it goes) and
     // the nodes' (a node lost mid-run goes into the log).

@@ -325,19 +325,23 @@ impl Endpoint {
         self.keep.push(v);
     }
 
-    /// Subscribes to the data keys the recorder records: stage 1 of every output
-    /// (`all_stages`: every stage), through the event channel.
-    pub fn subscribe_recorded_data(&mut self, all_stages: bool) -> Result<()> {
-        let k = if all_stages {
-            key(&self.run_id, Topic::AllData)
-        } else {
-            key(&self.run_id, Topic::StageData { stage: 1 })
-        };
-        self.subscribe_data(&k)?;
-        if !all_stages {
-            self.subscribe_data(&key(&self.run_id, Topic::AllHellos))?;
+    /// Subscribes to the data keys the recorder records, `(node, port)` each: stage 1
+    /// (`all_stages`: every stage), through the event channel; and every hello. One
+    /// subscriber per concrete key: zenoh then keeps each key's routes instead of
+    /// matching it against every subscription for each message.
+    pub fn subscribe_recorded_data(
+        &mut self,
+        channels: &[(String, String)],
+        all_stages: bool,
+    ) -> Result<()> {
+        let stages: &[u8] = if all_stages { &[1, 2, 3, 4] } else { &[1] };
+        for (node, port) in channels {
+            for &stage in stages {
+                let k = key(&self.run_id, Topic::Data { node, port, stage });
+                self.subscribe_data(&k)?;
+            }
         }
-        Ok(())
+        self.subscribe_data(&key(&self.run_id, Topic::AllHellos))
     }
 
     fn subscribe_data(&mut self, k: &str) -> Result<()> {
