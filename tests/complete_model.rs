@@ -68,3 +68,80 @@ fn complete_model_distributed_equals_in_process() {
 fn missiles_on_distributed_equals_in_process() {
     distributed_equals_in_process("f16_missiles_on.toml", 0.3, 5);
 }
+
+/// Co-location (issue 12 item 4): the complete model with its nodes grouped into
+/// processes three ways gives the in-process file byte for byte, and each run's summary
+/// names its processes and the critical path that remains, as
+/// `Scenario::critical_path` computes it from the feedthrough graph.
+#[test]
+fn complete_model_grouped_three_ways_equals_in_process() {
+    let dir = scratch("complete-colocated");
+    let s = short_copy("f16_complete.toml", 0.2, &dir);
+    let reference = dir.join("in_process.mcap");
+    let r = asesim_run(&s, &reference, &["--in-process"], TIMEOUT);
+    assert!(r.status.success(), "{}\n{}", r.stdout, r.stderr);
+    let reference = std::fs::read(&reference).unwrap();
+    // (groups, processes, hops per stage): the aerodynamics with the rigid body; every
+    // discipline but the structure in one process (the loop modes -> wing -> modes
+    // crosses twice a stage); the structure with the wing and the flight-control law
+    // with the rigid body (each feedthrough loop closes inside a process but the state
+    // -> increment -> acceleration chain crosses twice).
+    let cases: [(&[&str], usize, usize); 3] = [
+        (&["rigid,aero,engine"], 5, 3),
+        (&["rigid,aero,engine,wing,fcs,pilot"], 2, 2),
+        (&["modes,wing", "rigid,aero,engine,fcs"], 3, 2),
+    ];
+    for (i, (groups, procs, hops)) in cases.iter().enumerate() {
+        let out = dir.join(format!("grouped{i}.mcap"));
+        let mut args = Vec::new();
+        for g in *groups {
+            args.push("--colocate");
+            args.push(*g);
+        }
+        let r = asesim_run(&s, &out, &args, TIMEOUT);
+        assert!(r.status.success(), "{groups:?}: {}\n{}", r.stdout, r.stderr);
+        assert!(
+            r.stdout.contains(&format!("processes: {procs} (")),
+            "{groups:?}: {}",
+            r.stdout
+        );
+        assert!(
+            r.stdout.contains(&format!("critical path {hops} hops/stage, {} per step", 4 * hops)),
+            "{groups:?}: {}",
+            r.stdout
+        );
+        assert!(
+            std::fs::read(&out).unwrap() == reference,
+            "{groups:?}: the recording differs from the in-process one"
+        );
+    }
+}
+
+/// The critical path by hand (configs/scenarios/oscillator.toml: mass_a, mass_b ->
+/// coupling -> mass_a, mass_b): two one-way hops a stage with a process per node; still
+/// two with mass_a beside the coupling (mass_b -> coupling -> mass_b crosses twice);
+/// none with all three in one process. The complete model's pilot has no inputs, so it
+/// computes ahead and its wire to the flight-control law is on no chain.
+#[test]
+fn critical_path_counts_only_wires_between_processes() {
+    let load = |n: &str| {
+        lockstep::Scenario::load(
+            &root().join("configs/scenarios").join(n),
+            asesim_nodes::DISCIPLINES,
+        )
+        .unwrap()
+    };
+    let s = load("oscillator.toml");
+    let one = s.critical_path(&|n| n.to_owned());
+    assert_eq!((one.hops_per_stage, s.hops_per_stage), (2, 2));
+    assert_eq!(one.crossing.len(), 4, "{:?}", one.crossing);
+    let pair = s.critical_path(&|n| if n == "mass_b" { "b".into() } else { "a".into() });
+    assert_eq!(pair.hops_per_stage, 2, "{pair:?}");
+    assert_eq!(pair.chain, ["mass_b/state", "coupling/force_on_b", "mass_b"]);
+    let all = s.critical_path(&|_| "all".into());
+    assert_eq!((all.hops_per_stage, all.crossing.len()), (0, 0));
+    let c = load("f16_complete.toml");
+    let cp = c.critical_path(&|n| if n == "pilot" { "p".into() } else { "rest".into() });
+    assert_eq!(cp.hops_per_stage, 0, "{cp:?}");
+    assert_eq!(cp.crossing, [("pilot/commands".to_owned(), "fcs".to_owned())]);
+}
