@@ -28,7 +28,45 @@ pub struct Launch {
     pub plan: crate::placement::Plan,
     /// The placement in one line, printed at a distributed run's start unless quiet.
     pub placement: String,
+    /// Groups of nodes that run together in one process (`--colocate`); every other
+    /// node runs in a process of its own.
+    pub colocate: Vec<Vec<String>>,
 }
+
+/// Checks `--colocate` values (`a,b,c` each) against the scenario: every name a node,
+/// no node in two groups. Returns the groups.
+pub fn parse_colocate(s: &Scenario, v: &[String]) -> Result<Vec<Vec<String>>> {
+    let mut out: Vec<Vec<String>> = Vec::new();
+    for g in v {
+        let names: Vec<String> = g
+            .split(',')
+            .map(str::trim)
+            .filter(|x| !x.is_empty())
+            .map(str::to_owned)
+            .collect();
+        if names.is_empty() {
+            bail!("--colocate '{g}': name the nodes to run together, comma-separated");
+        }
+        for n in &names {
+            if s.node(n).is_none() {
+                let all: Vec<&str> = s.nodes.iter().map(|x| x.config.name.as_str()).collect();
+                bail!(
+                    "--colocate '{g}': the scenario {} has no node '{n}' (its nodes: {})",
+                    s.path.display(),
+                    all.join(", ")
+                );
+            }
+            if out.iter().flatten().any(|m| m == n) || names.iter().filter(|m| *m == n).count() > 1
+            {
+                bail!("--colocate: node '{n}' is given more than once");
+            }
+        }
+        out.push(names);
+    }
+    Ok(out)
+}
+
+
 
 /// The result of a run.
 #[derive(Debug, Clone)]
@@ -121,6 +159,9 @@ pub fn distributed(l: &Launch) -> Result<Outcome> {
         if let Some(x) = l.realtime {
             c.args(["--realtime", &x.to_string()]);
         }
+        for g in &l.colocate {
+            c.args(["--colocate", &g.join(",")]);
+        }
         if l.quiet {
             // The clock prints the run's summary; a quiet caller (a sweep) has its own.
             c.stdout(std::process::Stdio::null());
@@ -134,12 +175,26 @@ pub fn distributed(l: &Launch) -> Result<Outcome> {
             c.arg("--foxglove");
         }
         spawn("recorder".into(), c, &l.plan.recorder)?;
+        let mut started: Vec<&str> = Vec::new();
         for n in &s.nodes {
-            let mut c = Command::new(bins.join(n.discipline.binary));
+            if started.contains(&n.config.name.as_str()) {
+                continue;
+            }
+            let group = l.colocate.iter().find(|g| g.contains(&n.config.name));
+            let (bin, nodes) = match group {
+                // Several nodes, of any disciplines: the host of co-located nodes.
+                Some(g) if g.len() > 1 => ("asesim-node", g.join(",")),
+                _ => (n.discipline.binary, n.config.name.clone()),
+            };
+            let mut c = Command::new(bins.join(bin));
             common(&mut c);
             peer(&mut c);
-            c.args(["--node", &n.config.name]);
-            spawn(n.config.name.clone(), c, &l.plan.nodes)?;
+            c.args(["--node", &nodes]);
+            spawn(nodes.replace(',', "+"), c, &l.plan.nodes)?;
+            match group {
+                Some(g) => started.extend(g.iter().map(String::as_str)),
+                None => started.push(&n.config.name),
+            }
         }
         Ok(())
     })();
@@ -243,6 +298,7 @@ pub fn in_process(l: &Launch) -> Result<Outcome> {
         nodes: Vec::new(),
         hops_per_stage: s.hops_per_stage,
         processes: Vec::new(),
+        layout: String::new(),
     };
     if !l.quiet {
         print!("{}", summary.render());

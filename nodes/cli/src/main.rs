@@ -87,6 +87,13 @@ enum Cmd {
         /// `0,1`, `0-1`) to which every process is confined.
         #[arg(long, value_name = "LIST|auto|none")]
         cpus: Option<placement::Cpus>,
+        /// Run these nodes together in one process (repeatable), e.g.
+        /// `--colocate rigid,aero,engine,wing,fcs,pilot`: they exchange in memory and
+        /// only what crosses to other processes travels over zenoh. The recording is
+        /// the same bits whatever the grouping; the summary shows which wires cross
+        /// processes and the critical path that remains. Default: one process per node.
+        #[arg(long, value_name = "NODE,NODE,...")]
+        colocate: Vec<String>,
     },
     /// Load and check scenario files (every module built, wiring and feedthrough
     /// graph checked) without running them.
@@ -147,6 +154,7 @@ fn run(cli: Cli) -> Result<()> {
             hang_timeout_s,
             foxglove,
             cpus,
+            colocate,
         } => {
             if let Some(x) = realtime {
                 if !(x.is_finite() && x > 0.0) {
@@ -157,6 +165,9 @@ fn run(cli: Cli) -> Result<()> {
                         "--realtime paces a distributed run; --in-process runs as fast as it can"
                     );
                 }
+            }
+            if in_process && !colocate.is_empty() {
+                bail!("--colocate groups the processes of a distributed run; --in-process runs every node in this process");
             }
             if in_process && cpus.is_some() {
                 bail!("--cpus places the processes of a distributed run; --in-process runs in this process (use taskset)");
@@ -174,6 +185,7 @@ fn run(cli: Cli) -> Result<()> {
                 foxglove,
                 plan: p.plan(0),
                 placement: p.describe(),
+                colocate: launch::parse_colocate(&s, &colocate)?,
             };
             let o = if in_process {
                 launch::in_process(&l)?

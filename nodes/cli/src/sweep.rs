@@ -3,7 +3,8 @@
 //! identified at each point, the boundary by bisection, CSV and a plot with the
 //! linearized eigenvalues overlaid. The analysis is in crate `stability`.
 
-use anyhow::Result;
+use crate::placement::Placement;
+use anyhow::{bail, Result};
 use lockstep::Scenario;
 use stability::record::Series;
 use stability::StabilityError;
@@ -35,6 +36,12 @@ pub struct SweepArgs {
     /// and identify the damping from its recording.
     #[arg(long)]
     pub distributed: bool,
+    /// With --distributed: where the processes of each point go. `auto` (default):
+    /// every process of a point on one cpu, points running at once on distinct cpus
+    /// (point slot i on the (i mod n)-th allowed cpu); `none`: left to the scheduler;
+    /// a cpu list (`0`, `0,1`, `0-1`): every process of every point confined to it.
+    #[arg(long, value_name = "LIST|auto|none")]
+    pub cpus: Option<crate::placement::Cpus>,
     /// With --distributed: the folder for the points' recordings (default: next to
     /// --out, in PREFIX_runs/); they are kept.
     #[arg(long, value_name = "DIR")]
@@ -60,17 +67,24 @@ pub fn run(a: &SweepArgs) -> Result<()> {
         .map(crate::assess::parse_window)
         .transpose()?;
     if a.distributed {
+        opts.threads = 1;
+    } else if a.cpus.is_some() {
+        bail!("--cpus places the processes of a --distributed sweep; an in-process sweep runs in this process (use taskset)");
+    }
+    if let Some(t) = a.threads {
+        opts.threads = t.max(1);
+    }
+    if a.distributed {
         let dir = a.runs_dir.clone().unwrap_or_else(|| {
             let mut d = a.out.clone().into_os_string();
             d.push("_runs");
             PathBuf::from(d)
         });
         std::fs::create_dir_all(&dir)?;
-        opts.runner = Some(std::sync::Arc::new(DistributedRunner::new(dir)));
-        opts.threads = 1;
-    }
-    if let Some(t) = a.threads {
-        opts.threads = t.max(1);
+        let placement =
+            Placement::new(&a.cpus.clone().unwrap_or_default(), opts.threads, "--cpus")?;
+        println!("{}", placement.describe());
+        opts.runner = Some(std::sync::Arc::new(DistributedRunner::new(dir, placement)));
     }
     let t = std::time::Instant::now();
     // A progress display (hidden when stderr is not a terminal): points run so far,
@@ -135,13 +149,16 @@ pub fn run(a: &SweepArgs) -> Result<()> {
 pub struct DistributedRunner {
     dir: PathBuf,
     next: AtomicUsize,
+    /// Points running at once each take a free slot, and the slot its cpus.
+    placement: Placement,
 }
 
 impl DistributedRunner {
-    pub fn new(dir: PathBuf) -> Self {
+    pub fn new(dir: PathBuf, placement: Placement) -> Self {
         Self {
             dir,
             next: AtomicUsize::new(0),
+            placement,
         }
     }
 }
@@ -184,6 +201,9 @@ impl stability::sweep::PointRunner for DistributedRunner {
             .map_err(|e| err(format!("cannot write {}: {e}", file.display())))?;
         let _remove = Remove(file.clone());
         let out = self.dir.join(format!("{run_id}.mcap"));
+        // Held until the point's processes have ended: a point starting meanwhile
+        // takes another slot (another cpu under `auto`).
+        let slot = self.placement.take_slot();
         let l = crate::launch::Launch {
             scenario: file,
             out: out.clone(),
@@ -192,8 +212,12 @@ impl stability::sweep::PointRunner for DistributedRunner {
             hang_timeout_s: 1.5,
             quiet: true,
             foxglove: false,
+            plan: self.placement.plan(slot.index),
+            placement: String::new(),
+            colocate: Vec::new(),
         };
         crate::launch::distributed(&l).map_err(|e| err(format!("{e:#}")))?;
+        drop(slot);
         let mut series = stability::record::read(Path::new(&out))?;
         // The nodes' outputs only, as the in-process capture has them (a recording may
         // hold other channels too, e.g. Foxglove's).
