@@ -3,8 +3,8 @@
 //! protocol of [`lockstep`] over zenoh.
 //!
 //! How a run comes together:
-//! 1. every process loads and checks the same scenario, subscribes to the nodes it
-//!    reads from, declares its liveliness token `asesim/{run}/alive/{name}` and starts a
+//! 1. every process loads and checks the same scenario, subscribes to the ports it
+//!    reads, declares its liveliness token `asesim/{run}/alive/{name}` and starts a
 //!    heartbeat (`asesim/{run}/status/{name}`, every 100 ms, from a thread of its own);
 //! 2. it publishes hellos on its own data key until it has heard a hello from each node
 //!    it reads from: proof that their messages reach it, so no first message is lost,
@@ -25,16 +25,23 @@
 //!
 //! | what | key | payload | envelope stamp | when |
 //! |---|---|---|---|---|
-//! | subscribe | `asesim/{run}/data/{src}/*` for each node `src` it reads from | | | first |
+//! | subscribe | `asesim/{run}/data/{src}/{port}/{stage}` for each port `src/port` it reads and each stage 1..=4 (or `.../{port}/*`) | | | first |
+//! | subscribe | `asesim/{run}/data/{src}/_hello` for each node `src` it reads from | | | first |
 //! | subscribe | `asesim/{run}/ctl` | `Control` | | first |
 //! | watch liveliness | `asesim/{run}/alive/_clock` (with history) | | | first |
 //! | liveliness token | `asesim/{run}/alive/{node}` | | | after the subscribers |
 //! | heartbeat | `asesim/{run}/status/{node}` | `Status` (its phase, step, stage) | (status.step, 0) | every 100 ms, from its own thread, and at once on a phase change |
 //! | hello | `asesim/{run}/data/{node}/_hello` | `Status` | (0, 0) | every 50 ms until the run starts |
-//! | outputs | `asesim/{run}/data/{node}/{port}` | the port's type | (step, stage) | as the lockstep makes them |
+//! | outputs | `asesim/{run}/data/{node}/{port}/{stage}` | the port's type | (step, stage) | as the lockstep makes them |
+//! | figures (optional) | `asesim/{run}/status/{node}` | `HopFigures` | (step, 0) | once, before its last `Done` |
 //!
-//! Publishers use congestion control `Block` (nothing may be dropped) and `express`
-//! (no batching). Phases (`NodePhase`, variant index in brackets): it starts
+//! The stage is the last chunk of a data key so that a reader subscribes to the stages
+//! it uses and zenoh delivers nothing else: the recorder takes stage 1 only. Subscribing
+//! to each concrete key rather than a wildcard also lets zenoh keep each key's routes.
+//! Publishers use congestion control `Block` (nothing may be dropped); asesim's own
+//! are not `express`, so that the messages one callback publishes to a peer leave in
+//! one write (zenoh batches only under back-pressure: no message waits for company).
+//! Phases (`NodePhase`, variant index in brackets): it starts
 //! `Joining` (0); once it has received a hello from every node it reads from it
 //! reports `Ready` (1); on the first `Control::Start` (variant 0: `last_step`,
 //! `granted_step`) after that it reports `Running` (2) and computes. `Control::Grant`
@@ -59,6 +66,17 @@
 //! stage already done, or twice for one stamp, is a protocol error. A state owner
 //! integrates with the classical RK4 tableau (stage times t_k + {0, 1/2, 1/2, 1} dt);
 //! a pure feedthrough node (no states) only maps inputs to outputs at each stamp.
+//!
+//! # The hop path
+//!
+//! A discipline node does its work in the zenoh subscriber callback: the message is
+//! decoded in place, handed to the participant, the participant advanced as far as its
+//! inputs allow and its outputs published, before the callback returns, so no second
+//! thread wakes between a delivery and the next publication. zenoh itself runs on one
+//! thread per process ([`ZENOH_RUNTIME_DEFAULT`], unless `ZENOH_RUNTIME` is set), so the
+//! transmit task runs on that thread too. Heartbeats read atomics the callback stores.
+//! Several nodes can share a process ([`run_nodes`], the `asesim-node` binary): they
+//! exchange in memory and zenoh carries only what crosses to other processes.
 //!
 //! ```no_run
 //! # fn main() -> anyhow::Result<()> {
