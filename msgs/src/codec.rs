@@ -210,9 +210,15 @@ mod tests {
         // Every check of decode holds too.
         let mut b = buf.clone();
         b.push(0);
-        assert!(matches!(decode_stamped(&b, "run-1"), Err(CodecError::Malformed(_))));
+        assert!(matches!(
+            decode_stamped(&b, "run-1"),
+            Err(CodecError::Malformed(_))
+        ));
         for n in 0..buf.len() {
-            assert!(decode_stamped(&buf[..n], "run-1").is_err(), "accepted a {n}-byte prefix");
+            assert!(
+                decode_stamped(&buf[..n], "run-1").is_err(),
+                "accepted a {n}-byte prefix"
+            );
         }
         let mut b = buf.clone();
         b[0] = 7;

@@ -43,9 +43,13 @@ pub enum Topic<'a> {
     },
     AllData,
     Control,
-    Status { node: &'a str },
+    Status {
+        node: &'a str,
+    },
     AllStatus,
-    Alive { node: &'a str },
+    Alive {
+        node: &'a str,
+    },
     AllAlive,
 }
 

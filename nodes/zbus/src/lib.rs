@@ -93,7 +93,12 @@ pub mod progress;
 mod record;
 mod session;
 
-pub use coordinator::{describe_processes, process_label, run_coordinator, CoordinatorOptions, NodeFigures, RunSummary};
+pub use coordinator::{
+    describe_processes, process_label, run_coordinator, CoordinatorOptions, NodeFigures, RunSummary,
+};
 pub use node::{run_node, run_nodes, NodeOptions};
 pub use record::run_recorder;
-pub use session::{configure_runtime, ZENOH_RUNTIME_DEFAULT, Endpoint, Event, Identity, ZenohArgs, COORDINATOR, HEARTBEAT, RECORDER};
+pub use session::{
+    configure_runtime, Endpoint, Event, Identity, ZenohArgs, COORDINATOR, HEARTBEAT, RECORDER,
+    ZENOH_RUNTIME_DEFAULT,
+};

@@ -283,7 +283,13 @@ fn now_ns() -> u64 {
 
 impl Core {
     /// A data message for the (member, input) pairs of `route`.
-    fn on_data(&mut self, route: &[(usize, usize)], bytes: &[u8], sent_ns: Option<u64>, what: &str) {
+    fn on_data(
+        &mut self,
+        route: &[(usize, usize)],
+        bytes: &[u8],
+        sent_ns: Option<u64>,
+        what: &str,
+    ) {
         if self.failure.is_some() {
             return;
         }
@@ -375,12 +381,17 @@ impl Core {
                     for t in 0..readers {
                         let (mi, ii) = self.members[i].internal[o.port][t];
                         if t + 1 < readers {
-                            self.members[mi]
-                                .part
-                                .deliver(ii, o.step, o.stage, o.payload.clone())?;
+                            self.members[mi].part.deliver(
+                                ii,
+                                o.step,
+                                o.stage,
+                                o.payload.clone(),
+                            )?;
                         } else {
                             // The last reader takes the payload itself.
-                            self.members[mi].part.deliver(ii, o.step, o.stage, o.payload)?;
+                            self.members[mi]
+                                .part
+                                .deliver(ii, o.step, o.stage, o.payload)?;
                             break;
                         }
                     }
@@ -417,8 +428,17 @@ impl Core {
     fn publish(&mut self, member: usize, o: &Outgoing) -> Result<Duration> {
         encode_into(&self.run, o.step, o.stage, &o.payload, &mut self.buf);
         let m = &self.members[member];
-        let Some(p) = m.pubs.get(o.port).and_then(|p| p.get(usize::from(o.stage) - 1)) else {
-            bail!("{}: no publisher for output {} stage {}", m.part.name(), o.port, o.stage);
+        let Some(p) = m
+            .pubs
+            .get(o.port)
+            .and_then(|p| p.get(usize::from(o.stage) - 1))
+        else {
+            bail!(
+                "{}: no publisher for output {} stage {}",
+                m.part.name(),
+                o.port,
+                o.stage
+            );
         };
         let t = Instant::now();
         // zenoh takes the bytes by value: one allocation per publication, the buffer

@@ -32,7 +32,11 @@ pub fn run_recorder(
     let channels: Vec<(String, String)> = scenario
         .nodes
         .iter()
-        .flat_map(|n| n.outputs.iter().map(|o| (n.config.name.clone(), o.name.clone())))
+        .flat_map(|n| {
+            n.outputs
+                .iter()
+                .map(|o| (n.config.name.clone(), o.name.clone()))
+        })
         .collect();
     ep.subscribe_recorded_data(&channels, scenario.file.record.stages)?;
     ep.subscribe_control()?;

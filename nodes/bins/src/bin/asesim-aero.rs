@@ -1,3 +1,6 @@
 fn main() -> std::process::ExitCode {
-    std::process::ExitCode::from(zbus::cli::node_main(asesim_nodes::DISCIPLINES, Some("aero")))
+    std::process::ExitCode::from(zbus::cli::node_main(
+        asesim_nodes::DISCIPLINES,
+        Some("aero"),
+    ))
 }
