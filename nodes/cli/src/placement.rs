@@ -208,6 +208,8 @@ pub fn auto_plan(allowed: &[usize], concurrent: usize, slot: usize) -> Plan {
 pub struct Placement {
     cpus: Cpus,
     allowed: Vec<usize>,
+    /// The allowed cpus in the order `auto` hands them out: the least busy first.
+    order: Vec<usize>,
     concurrent: usize,
     /// Which slots are taken by runs going now (a sweep's points).
     slots: Mutex<Vec<bool>>,
@@ -217,13 +219,24 @@ impl Placement {
     /// Checks `cpus` against the allowed set of the calling thread (what this process
     /// was started with, e.g. under `taskset`, or its cgroup's cpuset). `option` names
     /// the option in errors.
+    ///
+    /// For `auto`, the cpus are handed out least busy first (their load over the last
+    /// 50 ms, from /proc/stat): every run piles onto one cpu, so two runs started
+    /// independently (two users, tests in parallel) would otherwise share cpu 0 while
+    /// cpu 1 idles. Where /proc/stat cannot be read, in numeric order.
     pub fn new(cpus: &Cpus, concurrent: usize, option: &str) -> Result<Self> {
         let allowed = if *cpus == Cpus::None {
             Vec::new()
         } else {
             allowed_cpus()?
         };
-        Self::with_allowed(cpus, allowed, concurrent, option)
+        let mut p = Self::with_allowed(cpus, allowed, concurrent, option)?;
+        if *cpus == Cpus::Auto && p.allowed.len() > 1 {
+            if let Some(busy) = busy_over(std::time::Duration::from_millis(50)) {
+                p.order = least_busy_first(&p.allowed, &busy);
+            }
+        }
+        Ok(p)
     }
 
     /// [`Placement::new`] with a given allowed set (tests).
@@ -248,6 +261,7 @@ impl Placement {
         let concurrent = concurrent.max(1);
         Ok(Self {
             cpus: cpus.clone(),
+            order: allowed.clone(),
             allowed,
             concurrent,
             slots: Mutex::new(vec![false; concurrent]),
@@ -259,7 +273,7 @@ impl Placement {
         match &self.cpus {
             Cpus::None => Plan::default(),
             Cpus::List(l) => Plan::all(Some(l.clone())),
-            Cpus::Auto => auto_plan(&self.allowed, self.concurrent, slot),
+            Cpus::Auto => auto_plan(&self.order, self.concurrent, slot),
         }
     }
 
@@ -321,6 +335,58 @@ impl Drop for Slot<'_> {
     }
 }
 
+/// `allowed` ordered by `busy[cpu]` (jiffies not idle), least busy first; a cpu with no
+/// figure counts as idle; ties keep numeric order.
+pub fn least_busy_first(allowed: &[usize], busy: &[u64]) -> Vec<usize> {
+    let mut v = allowed.to_vec();
+    v.sort_by_key(|&c| (busy.get(c).copied().unwrap_or(0), c));
+    v
+}
+
+/// Per cpu, the jiffies spent not idle over `window` (from /proc/stat), indexed by cpu.
+fn busy_over(window: std::time::Duration) -> Option<Vec<u64>> {
+    let a = cpu_times()?;
+    std::thread::sleep(window);
+    let b = cpu_times()?;
+    let n = a.len().max(b.len());
+    Some(
+        (0..n)
+            .map(|c| match (a.get(c), b.get(c)) {
+                (Some(Some(x)), Some(Some(y))) => y.saturating_sub(*x),
+                _ => 0,
+            })
+            .collect(),
+    )
+}
+
+/// Per cpu (by number), the jiffies spent not idle since boot: the `cpuN` lines of
+/// /proc/stat, user + nice + system + irq + softirq + steal.
+fn cpu_times() -> Option<Vec<Option<u64>>> {
+    let text = std::fs::read_to_string("/proc/stat").ok()?;
+    let mut out: Vec<Option<u64>> = Vec::new();
+    for line in text.lines() {
+        let mut f = line.split_whitespace();
+        let Some(name) = f.next() else { continue };
+        let Some(n) = name
+            .strip_prefix("cpu")
+            .and_then(|d| d.parse::<usize>().ok())
+        else {
+            continue;
+        };
+        let v: Vec<u64> = f.filter_map(|x| x.parse().ok()).collect();
+        // user nice system idle iowait irq softirq steal ...
+        let busy = [0usize, 1, 2, 5, 6, 7]
+            .iter()
+            .filter_map(|&i| v.get(i))
+            .sum();
+        if out.len() <= n {
+            out.resize(n + 1, None);
+        }
+        out[n] = Some(busy);
+    }
+    Some(out)
+}
+
 fn to_list(set: &CpuSet) -> Vec<usize> {
     (0..MAX_CPUS)
         .filter(|&c| set.is_set(c).unwrap_or(false))
@@ -362,6 +428,19 @@ pub fn spawn(c: &mut Command, cpus: Option<&[usize]>) -> Result<Child> {
 #[cfg(test)]
 #[allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 mod tests {
+
+    #[test]
+    fn auto_hands_out_the_least_busy_cpu_first() {
+        // cpu 0 busy (another run on it), cpu 1 idle: the next run goes on cpu 1.
+        assert_eq!(least_busy_first(&[0, 1], &[40, 2]), [1, 0]);
+        assert_eq!(least_busy_first(&[0, 1], &[0, 0]), [0, 1]);
+        // Only the allowed ones, and a cpu with no figure counts as idle.
+        assert_eq!(least_busy_first(&[1, 3], &[0, 9, 0, 1]), [3, 1]);
+        assert_eq!(least_busy_first(&[2, 5], &[7, 7, 7]), [5, 2]);
+        let busy = busy_over(std::time::Duration::from_millis(1)).unwrap();
+        assert!(!busy.is_empty());
+    }
+
     use super::*;
 
     #[test]
