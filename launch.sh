@@ -3,13 +3,23 @@
 # recorder as separate processes over zenoh on loopback (or all in one process with
 # --in-process), and prints a summary.
 #
-#   ./launch.sh [SCENARIO.toml] [--out FILE.mcap | --out-dir DIR] [--realtime X] [--in-process] [--run-id ID] [--foxglove] [--assess CHANNEL]...
+#   ./launch.sh [SCENARIO.toml] [--out FILE.mcap | --out-dir DIR] [--realtime X] [--in-process] [--run-id ID] [--foxglove] [--cpus LIST|auto|none] [--colocate NODE,NODE...]... [--assess CHANNEL]...
 #
 # With no SCENARIO it runs the project's default scenario, the paper's missiles-on check
 # case (configs/scenarios/f16_missiles_on.toml), and prints the stability assessment of
 # its roll rate. --assess /node/port:field (repeatable) assesses those channels after any
 # run. Recordings go to recordings/ unless --out says otherwise. Builds in release mode
 # first if needed.
+#
+# CPU placement (--cpus, distributed runs): `auto` (the default) puts every process of
+# the run on one cpu of those this script may use (start it under `taskset -c 1` to
+# choose which): a lockstep run is a chain of waits, and on a small VM waking an idle
+# cpu for each hop costs more than the hop (measured: docs/distributed.md, "CPU
+# placement"). `none` leaves the processes to the scheduler; a list such as `0`, `0,1`
+# or `0-1` confines every process to those cpus. The run prints its placement first.
+#
+# --colocate a,b,c (repeatable) runs those nodes in one process (same recording; the
+# summary shows the wires that cross processes and the critical path that remains).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 default="$root/configs/scenarios/f16_missiles_on.toml"
@@ -33,7 +43,7 @@ while [ $# -gt 0 ]; do
     --out-dir)
       [ $# -ge 2 ] || { echo "launch.sh: $1 needs a value" >&2; exit 2; }
       out_dir="$2"; shift 2 ;;
-    --realtime|--run-id|--hang-timeout-s)
+    --realtime|--run-id|--hang-timeout-s|--cpus|--colocate)
       [ $# -ge 2 ] || { echo "launch.sh: $1 needs a value" >&2; exit 2; }
       args+=("$1" "$2"); shift 2 ;;
     --in-process|--foxglove)
