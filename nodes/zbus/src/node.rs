@@ -9,6 +9,14 @@
 //! main thread only joins, takes the coordinator's commands and reports the end; the
 //! heartbeat thread reads atomics that the callback stores.
 //!
+//! A callback may wait in `put` only when its link's transmit queue is full (16
+//! batches of 64 KiB); the transmit task shares zenoh's one thread, so such a wait
+//! would last until zenoh closes the link (5 s, and the run aborts naming the node).
+//! The lockstep keeps far less than that in flight between nodes (at most a step or
+//! two of one node's outputs); the recorder, which nodes never wait for, takes its
+//! messages off the socket in a receive task that only queues them, and a recorder that
+//! stops reading is caught by its heartbeat.
+//!
 //! Co-located nodes (several `--node`) exchange among themselves in memory, through
 //! the same [`Participant`] state machines as the in-process runner, and publish every
 //! output on zenoh as well (for the recorder and for readers elsewhere): the result is

@@ -75,6 +75,12 @@ impl ZenohArgs {
         if !self.listen.is_empty() {
             set(&mut c, "listen/endpoints", json_list(&self.listen))?;
         }
+        if self.zenoh_config.is_none() {
+            // Room for 16 batches (of 64 KiB, allocated as needed) instead of 2 on each
+            // link's data queue: a callback that publishes never waits for free batches
+            // in practice, since zenoh's transmit task shares its one thread.
+            set(&mut c, "transport/link/tx/queue/size/data", "16".into())?;
+        }
         if self.zenoh_config.is_none() || self.multicast_scouting {
             set(
                 &mut c,
