@@ -554,39 +554,13 @@ impl Scenario {
             .map(|n| process_of(&n.config.name))
             .collect();
         let cost = |a: usize, b: usize| usize::from(proc[a] != proc[b]);
-        // Vertices: every output port, with its node.
-        let mut ids = BTreeMap::new();
-        let mut names = Vec::new();
-        let mut node_of = Vec::new();
-        for (ni, n) in self.nodes.iter().enumerate() {
-            for o in &n.outputs {
-                ids.insert((n.config.name.as_str(), o.name.as_str()), names.len());
-                names.push(format!("{}/{}", n.config.name, o.name));
-                node_of.push(ni);
-            }
-        }
-        // preds[v]: outputs that v's feedthrough inputs read; readers[v]: nodes reading v.
-        let mut preds: Vec<Vec<usize>> = vec![Vec::new(); names.len()];
-        let mut readers: Vec<Vec<usize>> = vec![Vec::new(); names.len()];
-        for (ni, n) in self.nodes.iter().enumerate() {
-            for src in &n.sources {
-                if let Some(&s) = ids.get(&(src.node.as_str(), src.port.as_str())) {
-                    readers[s].push(ni);
-                }
-            }
-            for o in &n.outputs {
-                let Some(&d) = ids.get(&(n.config.name.as_str(), o.name.as_str())) else {
-                    continue;
-                };
-                for &p in &o.feedthrough {
-                    if let Some(src) = n.sources.get(p) {
-                        if let Some(&s) = ids.get(&(src.node.as_str(), src.port.as_str())) {
-                            preds[d].push(s);
-                        }
-                    }
-                }
-            }
-        }
+        let OutputGraph {
+            ids,
+            names,
+            node_of,
+            preds,
+            readers,
+        } = OutputGraph::new(&self.nodes);
         // A node with no inputs at all (a pilot's commands, a gust) computes ahead of
         // the others: its messages are there before a stage needs them, so no chain
         // runs through its wires.
@@ -664,38 +638,68 @@ impl Scenario {
     }
 }
 
-fn feedthrough_depth(nodes: &[NodeInfo]) -> Result<usize, String> {
-    // Vertices: every output port. Edge src -> dst when dst's feedthrough includes an
-    // input wired to src.
-    let mut ids = BTreeMap::new();
-    let mut names = Vec::new();
-    for n in nodes {
-        for o in &n.outputs {
-            ids.insert((n.config.name.as_str(), o.name.as_str()), names.len());
-            names.push(format!("{}/{}", n.config.name, o.name));
-        }
-    }
-    let mut preds: Vec<Vec<usize>> = vec![Vec::new(); names.len()];
-    let mut consumed = vec![false; names.len()];
-    for n in nodes {
-        for src in &n.sources {
-            if let Some(&s) = ids.get(&(src.node.as_str(), src.port.as_str())) {
-                consumed[s] = true;
+/// The direct-feedthrough graph of a scenario's outputs: a vertex per output port,
+/// `preds[v]` the outputs that v's feedthrough inputs read, `readers[v]` the nodes
+/// that read v.
+struct OutputGraph<'a> {
+    ids: BTreeMap<(&'a str, &'a str), usize>,
+    names: Vec<String>,
+    node_of: Vec<usize>,
+    preds: Vec<Vec<usize>>,
+    readers: Vec<Vec<usize>>,
+}
+
+impl<'a> OutputGraph<'a> {
+    fn new(nodes: &'a [NodeInfo]) -> Self {
+        let mut ids = BTreeMap::new();
+        let mut names = Vec::new();
+        let mut node_of = Vec::new();
+        for (ni, n) in nodes.iter().enumerate() {
+            for o in &n.outputs {
+                ids.insert((n.config.name.as_str(), o.name.as_str()), names.len());
+                names.push(format!("{}/{}", n.config.name, o.name));
+                node_of.push(ni);
             }
         }
-        for o in &n.outputs {
-            let Some(&d) = ids.get(&(n.config.name.as_str(), o.name.as_str())) else {
-                continue;
-            };
-            for &p in &o.feedthrough {
-                if let Some(src) = n.sources.get(p) {
-                    if let Some(&s) = ids.get(&(src.node.as_str(), src.port.as_str())) {
-                        preds[d].push(s);
+        let mut preds: Vec<Vec<usize>> = vec![Vec::new(); names.len()];
+        let mut readers: Vec<Vec<usize>> = vec![Vec::new(); names.len()];
+        for (ni, n) in nodes.iter().enumerate() {
+            for src in &n.sources {
+                if let Some(&s) = ids.get(&(src.node.as_str(), src.port.as_str())) {
+                    readers[s].push(ni);
+                }
+            }
+            for o in &n.outputs {
+                let Some(&d) = ids.get(&(n.config.name.as_str(), o.name.as_str())) else {
+                    continue;
+                };
+                for &p in &o.feedthrough {
+                    if let Some(src) = n.sources.get(p) {
+                        if let Some(&s) = ids.get(&(src.node.as_str(), src.port.as_str())) {
+                            preds[d].push(s);
+                        }
                     }
                 }
             }
         }
+        Self {
+            ids,
+            names,
+            node_of,
+            preds,
+            readers,
+        }
     }
+}
+
+fn feedthrough_depth(nodes: &[NodeInfo]) -> Result<usize, String> {
+    let OutputGraph {
+        names,
+        preds,
+        readers,
+        ..
+    } = OutputGraph::new(nodes);
+    let consumed: Vec<bool> = readers.iter().map(|r| !r.is_empty()).collect();
     // Depth-first search with colours; a grey vertex reached again closes a cycle.
     let mut level = vec![usize::MAX; names.len()];
     let mut colour = vec![0u8; names.len()];
