@@ -23,6 +23,11 @@
 //! asesim bench --scenario configs/scenarios/f16_complete.toml --colocate rigid,aero
 //! ```
 
+// `--scale`: the scenario replicated over N node processes (declared here, not in
+// main.rs, as part of the bench command).
+#[path = "bench_scale.rs"]
+mod bench_scale;
+
 use crate::placement::{self, Cpus};
 use anyhow::{anyhow, bail, Context, Result};
 use lockstep::scenario::{load_toml, ScenarioFile};
@@ -34,6 +39,7 @@ use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
 use std::time::{Duration, Instant};
+use zbus::process_label;
 use zenoh::Wait;
 
 #[derive(Debug, Clone, clap::Args)]
@@ -51,7 +57,13 @@ pub struct BenchArgs {
     #[arg(long, default_value_t = 2000)]
     pings: usize,
     /// The placements to measure, as `--cpus` takes them (`none`, `auto`, a cpu list),
-    /// comma-free: repeat the option. Default: none and auto.
+    /// comma-free: repeat the option. Default: none and auto. A placement may end in
+    /// `:parts` (e.g. `none:parts`): within its cpus the node processes of each connected
+    /// part of the scenario (processes that exchange, directly or not) go to one cpu,
+    /// the parts dealt round the cpus (the recorder and the coordinator keep the whole
+    /// set): a chain stays on one core, independent chains run in parallel (--scale).
+    /// `:rec-apart`: the recorder alone on the last cpu of the set, the node processes
+    /// on the others.
     #[arg(long = "cpus", value_name = "LIST|auto|none")]
     placements: Vec<String>,
     /// Nodes to run together in one process (repeatable), e.g. `--colocate rigid,aero`.
@@ -60,13 +72,71 @@ pub struct BenchArgs {
     /// Repeats of each distributed run (the median is reported).
     #[arg(long, default_value_t = 1)]
     repeat: usize,
-    /// Run the distributed case without the recorder.
+    /// Run the distributed case without the recorder (as `--recorder off`).
     #[arg(long)]
     no_recorder: bool,
+    /// Distributed runs with the recorder (`on`), without (`off`) or both, side by side
+    /// (`on,off`; repeatable). Default: on, or off with --no-recorder.
+    #[arg(long = "recorder", value_name = "on|off", value_delimiter = ',')]
+    recorders: Vec<String>,
+    /// The zenoh transport between the processes of one host: `tcp` (loopback) or
+    /// `unix` (unix-domain stream sockets), or several side by side (`tcp,unix`;
+    /// repeatable). The round trip and every distributed run use it. Default: tcp.
+    #[arg(long = "transport", value_name = "tcp|unix", value_delimiter = ',')]
+    transports: Vec<String>,
+    /// Replicate the scenario into independent copies under one coordinator, with this
+    /// many node processes in all (a multiple of the processes of one copy, counted with
+    /// --colocate): the parallel work grows, the critical path stays that of one copy.
+    /// A list (`2,8,32`; repeatable) measures each in turn. See bench_scale.rs.
+    #[arg(long, value_name = "N", value_delimiter = ',')]
+    scale: Vec<usize>,
+    /// (internal) how the child spreads the processes over its cpus: `parts` or
+    /// `rec-apart`, what a placement `LIST|auto|none:parts` (or `:rec-apart`) asks for.
+    #[arg(long, hide = true)]
+    spread: Option<String>,
+    /// Print every process's figures even for many processes (by default, above 12
+    /// processes only a summary, the recorder and the busiest process are printed).
+    #[arg(long)]
+    per_process: bool,
     /// Also run tools/helics/helics_bench.py (HELICS 3.6.1, the same flow) for the
     /// oscillator, with the same placements.
     #[arg(long)]
     helics: bool,
+    /// A zenoh JSON5 configuration for every process of the benchmark (the round trip's
+    /// two ends, the coordinator, the recorder, the nodes), e.g. to try zenoh options
+    /// (shared memory, batching). Repeatable: each is a case of its own, measured side
+    /// by side (labelled by the file's stem after the transport).
+    #[arg(long, value_name = "FILE")]
+    zenoh_config: Vec<PathBuf>,
+    /// Only the round trip, against the size of zenoh's routing tables: for 0 to 800
+    /// other subscriptions declared by each end (as N node processes declare theirs),
+    /// with the ping's subscriber on its exact key and on a wildcard (`.../*`, as the
+    /// nodes subscribe to a port's four stage keys). Shows the cost of a message whose
+    /// key is not a resource in the receiver's tables (zenoh routes it by matching it
+    /// against every resource, at every message).
+    #[arg(long)]
+    rtt_tables: bool,
+    /// Only the round trip, for these payload sizes in bytes (a list: `256,65536`), on
+    /// this process's cpus (run it under taskset to place it), e.g. with
+    /// --zenoh-config to compare zenoh options.
+    #[arg(long, value_name = "BYTES", value_delimiter = ',')]
+    rtt_bytes: Vec<usize>,
+    /// Only the round trip, to a pong started elsewhere (`asesim bench --pong EP` on
+    /// another host or network namespace): this end connects to EP instead of listening
+    /// (with --zenoh-config, e.g. `mode: "client"` for a router at EP) and prints the
+    /// p50 and p90 (tools/bench_scale_netns.sh).
+    #[arg(long, value_name = "EP")]
+    rtt_connect: Option<String>,
+    /// Write the scenarios of every --scale into this folder (kept) and print, for
+    /// each, its path and its --colocate groups (`N<TAB>path<TAB>group;group;...`),
+    /// instead of measuring (tools/bench_scale_netns.sh).
+    #[arg(long, value_name = "DIR")]
+    write_scale: Option<PathBuf>,
+    /// (internal) the ping's key shape for --pong: `exact` or `wild`, and extra keys.
+    #[arg(long, hide = true, default_value = "exact")]
+    pong_keys: String,
+    #[arg(long, hide = true, default_value_t = 0)]
+    pong_extra: usize,
     /// (internal) answer pings on this endpoint.
     #[arg(long, hide = true)]
     pong: Option<String>,
@@ -79,12 +149,26 @@ pub struct BenchArgs {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct CaseResult {
     placement: String,
+    #[serde(default)]
+    transport: String,
+    #[serde(default = "yes")]
+    recorder: bool,
+    /// CPU time (user + system) of the node processes and the recorder, per run, s.
+    #[serde(default)]
+    cpu_children_s: Vec<f64>,
+    /// CPU time of the coordinator's process (this child), per run, s.
+    #[serde(default)]
+    cpu_coordinator_s: Vec<f64>,
     rtt_p50_s: f64,
     rtt_p90_s: f64,
     step_s: Vec<f64>,
     hops_per_stage: usize,
     processes: Vec<Proc>,
     steps: u64,
+}
+
+fn yes() -> bool {
+    true
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -100,14 +184,77 @@ struct Proc {
     timed: u64,
 }
 
+impl BenchArgs {
+    /// Whether this is the benchmark's pong process (which plays a node).
+    pub fn is_pong(&self) -> bool {
+        self.pong.is_some()
+    }
+}
+
 pub fn run(a: &BenchArgs) -> Result<()> {
+    for f in &a.zenoh_config {
+        if !f.exists() {
+            bail!("--zenoh-config {}: no such file", f.display());
+        }
+    }
+    // The configuration of every process this benchmark opens or starts (the first;
+    // the child sets each case's in turn).
+    set_zenoh_config(a.zenoh_config.first().cloned());
+    if let Some(m) = &a.spread {
+        let m = Spread::parse(m).ok_or_else(|| anyhow!("--spread {m}: parts or rec-apart"))?;
+        if let Ok(mut g) = SPREAD.lock() {
+            *g = Some(m);
+        }
+    }
     if let Some(ep) = &a.pong {
-        return pong(ep);
+        let shape = RttShape {
+            wildcard: a.pong_keys == "wild",
+            extra: a.pong_extra,
+            ..RttShape::default()
+        };
+        return pong(ep, shape);
     }
     let groups = parse_groups(&a.colocate)?;
+    let transports = transports(a)?;
+    if a.rtt_tables {
+        return rtt_tables(a, &transports);
+    }
+    if let Some(ep) = &a.rtt_connect {
+        let (p50, p90) = round_trip_on(
+            a.pings,
+            ep,
+            RttShape {
+                remote: true,
+                ..RttShape::default()
+            },
+        )?;
+        println!(
+            "round trip to the pong at {ep}: p50 {:.1} us  p90 {:.1} us  ({} pings)",
+            p50 * 1e6,
+            p90 * 1e6,
+            a.pings
+        );
+        return Ok(());
+    }
+    if let Some(dir) = &a.write_scale {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        for &n in &a.scale {
+            let r = bench_scale::replicate(&a.scenario, &groups, n, dir)?;
+            let path = dir.join(format!("scale-{n}.toml"));
+            std::fs::rename(&r.path, &path)
+                .with_context(|| format!("cannot write {}", path.display()))?;
+            println!("{n}\t{}\t{}", path.display(), r.colocate.join(";"));
+        }
+        return Ok(());
+    }
+    if !a.rtt_bytes.is_empty() {
+        return rtt_sizes(a, &transports);
+    }
+    let recorders = recorders(a)?;
     if let Some(label) = &a.child {
-        let r = measure_case(a, label, &groups)?;
-        println!("BENCH-RESULT {}", serde_json::to_string(&r)?);
+        for r in measure_case(a, label, &groups, &transports, &recorders)? {
+            println!("BENCH-RESULT {}", serde_json::to_string(&r)?);
+        }
         return Ok(());
     }
     if !(a.min_wall_s.is_finite() && a.min_wall_s > 0.0) {
@@ -122,19 +269,87 @@ pub fn run(a: &BenchArgs) -> Result<()> {
         a.placements.clone()
     };
     for p in &placements {
-        p.parse::<Cpus>()
+        split_parts(p)
+            .0
+            .parse::<Cpus>()
             .map_err(|e| anyhow!("--cpus {p}: {e}"))?;
     }
-    let (s, _t) = with_steps(&a.scenario, a.steps, "check")?;
-    let cp = s.critical_path(&|n| process_label(&groups, n));
-    println!(
-        "== asesim bench: {} ({} nodes in {} processes, dt = {} s, {} steps) ==",
-        a.scenario.display(),
-        s.nodes.len(),
-        count_processes(&s, &groups),
-        s.run().dt_s,
-        a.steps
-    );
+    // The scenarios to measure: the one given, or its copies for each --scale.
+    let scale_dir = std::env::temp_dir().join(format!("asesim-bench-scale-{}", std::process::id()));
+    let mut variants: Vec<Variant> = Vec::new();
+    if a.scale.is_empty() {
+        variants.push(Variant {
+            scenario: a.scenario.clone(),
+            colocate: a.colocate.clone(),
+            groups: groups.clone(),
+            scale: None,
+        });
+    } else {
+        std::fs::create_dir_all(&scale_dir)
+            .with_context(|| format!("cannot create {}", scale_dir.display()))?;
+        for &n in &a.scale {
+            let r = bench_scale::replicate(&a.scenario, &groups, n, &scale_dir)?;
+            variants.push(Variant {
+                scenario: r.path.clone(),
+                colocate: r.colocate.clone(),
+                groups: parse_groups(&r.colocate)?,
+                scale: Some(r),
+            });
+        }
+    }
+    let mut rows: Vec<(usize, f64, CaseResult)> = Vec::new();
+    for v in &variants {
+        let results = bench_variant(a, v, &placements, &transports)?;
+        let procs = v.scale.as_ref().map_or(0, |r| r.processes);
+        let inproc = results.0;
+        rows.extend(results.1.into_iter().map(|r| (procs, inproc, r)));
+    }
+    if !a.scale.is_empty() {
+        print_scale(&rows);
+        let _ = std::fs::remove_dir_all(&scale_dir);
+    }
+    Ok(())
+}
+
+/// One scenario to measure (the given one, or its copies for one `--scale`).
+struct Variant {
+    scenario: PathBuf,
+    colocate: Vec<String>,
+    groups: Vec<Vec<String>>,
+    scale: Option<bench_scale::Replicated>,
+}
+
+/// The in-process time and every placement's results of one scenario, printed.
+fn bench_variant(
+    a: &BenchArgs,
+    v: &Variant,
+    placements: &[String],
+    transports: &[Transport],
+) -> Result<(f64, Vec<CaseResult>)> {
+    let groups = &v.groups;
+    let (s, _t) = with_steps(&v.scenario, a.steps, "check")?;
+    let cp = s.critical_path(&|n| process_label(groups, n));
+    println!();
+    match &v.scale {
+        None => println!(
+            "== asesim bench: {} ({} nodes in {} processes, dt = {} s, {} steps) ==",
+            v.scenario.display(),
+            s.nodes.len(),
+            count_processes(&s, groups),
+            s.run().dt_s,
+            a.steps
+        ),
+        Some(r) => println!(
+            "== asesim bench --scale {}: {} copies of {} ({} nodes in {} node processes, dt = {} s, {} steps) ==",
+            r.processes,
+            r.copies,
+            a.scenario.display(),
+            s.nodes.len(),
+            count_processes(&s, groups),
+            s.run().dt_s,
+            a.steps
+        ),
+    }
     println!(
         "critical path: {} one-way hops per stage, {} per step ({}); {} of the scenario's wires cross processes",
         cp.hops_per_stage,
@@ -142,10 +357,12 @@ pub fn run(a: &BenchArgs) -> Result<()> {
         cp.chain.join(" -> "),
         cp.crossing.len()
     );
+    let old = old_deliveries_per_step(&s, false);
+    let old_no_rec = old_deliveries_per_step(&s, true);
     drop(s);
 
     // In-process.
-    let inproc = in_process(&a.scenario, a.min_wall_s)?;
+    let inproc = in_process(&v.scenario, a.min_wall_s)?;
     println!(
         "in-process:  {:>10.0} steps/s  {:>9.2} us/step",
         1.0 / inproc,
@@ -153,55 +370,85 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     );
 
     let mut results = Vec::new();
-    for p in &placements {
-        let r = child_case(a, p)?;
-        results.push(r);
+    for p in placements {
+        results.extend(child_case(a, v, p, transports)?);
     }
     println!();
     println!(
-        "{:<34} {:>10} {:>10} {:>11} {:>9} {:>9} {:>8} {:>11}",
+        "{:<30} {:>12} {:>4} {:>10} {:>10} {:>11} {:>9} {:>9} {:>7} {:>10} {:>10}",
         "placement",
+        "trans",
+        "rec",
         "rtt p50",
         "rtt p90",
         "dist us/st",
         "steps/s",
         "x inproc",
         "ratio",
-        "deliv/step"
+        "deliv/step",
+        "cpu us/st"
     );
     for r in &results {
         let step = median(&r.step_s);
         let limit = 4.0 * r.hops_per_stage as f64 * r.rtt_p50_s / 2.0;
-        let deliveries: u64 = r.processes.iter().map(|p| p.deliveries + p.unused).sum();
         println!(
-            "{:<34} {:>7.1} us {:>7.1} us {:>11.1} {:>9.0} {:>9.1} {:>8.2} {:>11.1}",
+            "{:<30} {:>12} {:>4} {:>7.1} us {:>7.1} us {:>11.1} {:>9.0} {:>9.1} {:>7.2} {:>10.1} {:>10.1}",
             r.placement,
+            r.transport,
+            if r.recorder { "on" } else { "off" },
             r.rtt_p50_s * 1e6,
             r.rtt_p90_s * 1e6,
             step * 1e6,
             1.0 / step,
             step / inproc,
             step / limit.max(1e-12),
-            deliveries as f64 / r.steps as f64
+            deliveries_per_step(r),
+            cpu_per_step(r) * 1e6
         );
     }
-    let (s, _t) = with_steps(&a.scenario, a.steps, "check2")?;
+    if a.repeat > 1 {
+        println!("every repeat (us/step; dist us/st is their median):");
+        for r in &results {
+            let v: Vec<String> = r.step_s.iter().map(|x| format!("{:.1}", x * 1e6)).collect();
+            println!(
+                "  {} {} rec {}: {}",
+                r.placement,
+                r.transport,
+                if r.recorder { "on" } else { "off" },
+                v.join(" ")
+            );
+        }
+    }
     println!(
         "ratio = step time / (4 x {} hops per stage x rtt p50 / 2): 1 is the critical path at the speed of the wire",
         cp.hops_per_stage
     );
     println!(
-        "deliveries per step with the earlier key layout (every port of a provider, every stage to the recorder): {:.1}",
-        old_deliveries_per_step(&s, a.no_recorder)
+        "cpu us/st = CPU time (user + system) of every process of the run (nodes, recorder, coordinator) per step, less that of a one-step run (start, join, end); the kernel counts in 10 ms ticks, so take it from runs of 1 s or more"
     );
+    println!(
+        "deliveries per step with the earlier key layout (every port of a provider, every stage to the recorder): {old:.1} with the recorder, {old_no_rec:.1} without"
+    );
+    let many = results.first().map_or(0, |r| r.processes.len()) > 12 && !a.per_process;
     for r in &results {
         println!();
-        println!("per process, {} (shares of each process's running time):", r.placement);
+        println!(
+            "per process, {} over {}, recorder {} (shares of each process's running time):",
+            r.placement,
+            r.transport,
+            if r.recorder { "on" } else { "off" }
+        );
         println!(
             "  {:<28} {:>10} {:>10} {:>10} {:>10} {:>10} {:>12}",
-            "process", "deliv/step", "publ/step", "computing", "publishing", "waiting", "transit mean"
+            "process",
+            "deliv/step",
+            "publ/step",
+            "computing",
+            "publishing",
+            "waiting",
+            "transit mean"
         );
-        for p in &r.processes {
+        let line = |name: &str, p: &Proc| {
             let run = p.running_s.max(1e-12);
             let wait = (run - p.compute_s - p.publish_s).max(0.0);
             let transit = if p.timed > 0 {
@@ -211,7 +458,7 @@ pub fn run(a: &BenchArgs) -> Result<()> {
             };
             println!(
                 "  {:<28} {:>10.2} {:>10.2} {:>9.1}% {:>9.1}% {:>9.1}% {:>12}",
-                p.name,
+                name,
                 (p.deliveries + p.unused) as f64 / r.steps as f64,
                 p.publications as f64 / r.steps as f64,
                 100.0 * p.compute_s / run,
@@ -219,16 +466,293 @@ pub fn run(a: &BenchArgs) -> Result<()> {
                 100.0 * wait / run,
                 transit
             );
+        };
+        if !many {
+            for p in &r.processes {
+                line(&p.name, p);
+            }
+            continue;
+        }
+        // Many processes: the recorder, the busiest node process and their mean.
+        let nodes: Vec<&Proc> = r
+            .processes
+            .iter()
+            .filter(|p| !p.name.starts_with('_'))
+            .collect();
+        for p in r.processes.iter().filter(|p| p.name.starts_with('_')) {
+            line(&p.name, p);
+        }
+        let busy = |p: &Proc| (p.compute_s + p.publish_s) / p.running_s.max(1e-12);
+        if let Some(b) = nodes.iter().max_by(|x, y| busy(x).total_cmp(&busy(y))) {
+            line(&format!("busiest: {}", b.name), b);
+        }
+        if !nodes.is_empty() {
+            let k = nodes.len() as f64;
+            let mean = Proc {
+                name: String::new(),
+                deliveries: (nodes.iter().map(|p| p.deliveries + p.unused).sum::<u64>() as f64 / k)
+                    as u64,
+                unused: 0,
+                publications: (nodes.iter().map(|p| p.publications).sum::<u64>() as f64 / k) as u64,
+                running_s: nodes.iter().map(|p| p.running_s).sum::<f64>() / k,
+                compute_s: nodes.iter().map(|p| p.compute_s).sum::<f64>() / k,
+                publish_s: nodes.iter().map(|p| p.publish_s).sum::<f64>() / k,
+                transit_s: nodes.iter().map(|p| p.transit_s).sum::<f64>(),
+                timed: nodes.iter().map(|p| p.timed).sum(),
+            };
+            line(&format!("mean of {} node processes", nodes.len()), &mean);
         }
     }
-    drop(s);
     if a.helics {
         println!();
-        for p in &placements {
+        for p in placements {
             helics(a, p, &results)?;
         }
     }
-    Ok(())
+    Ok((inproc, results))
+}
+
+/// Deliveries per step of one case, every process.
+fn deliveries_per_step(r: &CaseResult) -> f64 {
+    let d: u64 = r.processes.iter().map(|p| p.deliveries + p.unused).sum();
+    d as f64 / r.steps as f64
+}
+
+/// CPU seconds per step of every process of one case (median run).
+fn cpu_per_step(r: &CaseResult) -> f64 {
+    let all: Vec<f64> = r
+        .cpu_children_s
+        .iter()
+        .zip(&r.cpu_coordinator_s)
+        .map(|(a, b)| a + b)
+        .collect();
+    median(&all) / (r.steps.max(2) - 1) as f64
+}
+
+/// How a placement spreads the processes over its cpus, beyond `--cpus`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Spread {
+    /// Each connected part's node processes on one cpu, the parts dealt round.
+    Parts,
+    /// The recorder alone on the last cpu, the node processes on the others.
+    RecorderApart,
+}
+
+impl Spread {
+    fn name(self) -> &'static str {
+        match self {
+            Self::Parts => "parts",
+            Self::RecorderApart => "rec-apart",
+        }
+    }
+
+    fn parse(s: &str) -> Option<Self> {
+        match s {
+            "parts" => Some(Self::Parts),
+            "rec-apart" => Some(Self::RecorderApart),
+            _ => None,
+        }
+    }
+}
+
+/// A placement's `--cpus` rule, and its `:parts` or `:rec-apart` suffix.
+fn split_parts(p: &str) -> (&str, Option<Spread>) {
+    match p.rsplit_once(':') {
+        Some((rule, m)) => match Spread::parse(m) {
+            Some(m) => (rule, Some(m)),
+            None => (p, None),
+        },
+        None => (p, None),
+    }
+}
+
+/// The placement as given (`auto`), without the cpus it resolved to.
+fn placement_rule(p: &str) -> &str {
+    p.split(" (").next().unwrap_or(p)
+}
+
+/// The `--scale` summary: step time against the number of node processes.
+fn print_scale(rows: &[(usize, f64, CaseResult)]) {
+    println!();
+    println!("== scale: step time against node processes (same critical path) ==");
+    println!(
+        "{:>6} {:<30} {:>12} {:>4} {:>9} {:>11} {:>9} {:>7} {:>10} {:>10} {:>9}",
+        "procs",
+        "placement",
+        "trans",
+        "rec",
+        "rtt p50",
+        "dist us/st",
+        "x first",
+        "ratio",
+        "deliv/step",
+        "cpu us/st",
+        "cpu/step"
+    );
+    for (n, _inproc, r) in rows {
+        let step = median(&r.step_s);
+        let first = rows
+            .iter()
+            .find(|(_, _, q)| {
+                placement_rule(&q.placement) == placement_rule(&r.placement)
+                    && q.transport == r.transport
+                    && q.recorder == r.recorder
+            })
+            .map_or(step, |(_, _, q)| median(&q.step_s));
+        let limit = 4.0 * r.hops_per_stage as f64 * r.rtt_p50_s / 2.0;
+        let cpu = cpu_per_step(r);
+        println!(
+            "{:>6} {:<30} {:>12} {:>4} {:>6.1} us {:>11.1} {:>9.2} {:>7.2} {:>10.1} {:>10.1} {:>9.2}",
+            n,
+            r.placement,
+            r.transport,
+            if r.recorder { "on" } else { "off" },
+            r.rtt_p50_s * 1e6,
+            step * 1e6,
+            step / first,
+            step / limit.max(1e-12),
+            deliveries_per_step(r),
+            cpu * 1e6,
+            cpu / step
+        );
+    }
+    println!("x first = step time / step time of the first --scale with the same placement, transport and recorder");
+    println!("cpu/step = CPU time of every process per step / step time: the cpus the run kept busy (1 = one cpu's worth)");
+}
+
+/// The `--zenoh-config` of the case being measured, for every session this process
+/// opens and every process it starts (one case at a time: the measurements are
+/// sequential).
+static ZENOH_CONFIG: Mutex<Option<PathBuf>> = Mutex::new(None);
+
+fn zenoh_config() -> Option<PathBuf> {
+    ZENOH_CONFIG.lock().ok().and_then(|c| c.clone())
+}
+
+fn set_zenoh_config(c: Option<PathBuf>) {
+    if let Ok(mut g) = ZENOH_CONFIG.lock() {
+        *g = c;
+    }
+}
+
+/// A case's label for a zenoh configuration: the file's stem.
+fn config_label(c: Option<&Path>) -> String {
+    c.and_then(|p| p.file_stem())
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default()
+}
+
+/// Adds `--zenoh-config` to a command, if one is given.
+fn with_zenoh_config(c: &mut Command) {
+    if let Some(f) = zenoh_config() {
+        c.arg("--zenoh-config").arg(f);
+    }
+}
+
+/// A zenoh transport between the processes of one host.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Transport {
+    Tcp,
+    Unix,
+}
+
+impl Transport {
+    fn parse(s: &str) -> Result<Self> {
+        match s.trim() {
+            "tcp" => Ok(Self::Tcp),
+            "unix" | "unixsock" | "unixsock-stream" => Ok(Self::Unix),
+            other => bail!("--transport must be tcp or unix, got '{other}'"),
+        }
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            Self::Tcp => "tcp",
+            Self::Unix => "unix",
+        }
+    }
+
+    /// An endpoint a process can listen on and others connect to: a free loopback port,
+    /// or a socket `{tag}.sock` in `dir`.
+    fn hub(self, dir: &Path, tag: &str) -> Result<String> {
+        match self {
+            Self::Tcp => Ok(format!("tcp/127.0.0.1:{}", free_port()?)),
+            Self::Unix => Ok(unix_endpoint(dir, tag)),
+        }
+    }
+
+    /// The endpoint a peer listens on for the others of its mesh (a port of its own
+    /// chosen by the system, or a socket `{tag}.sock` in `dir`).
+    fn own(self, dir: &Path, tag: &str) -> String {
+        match self {
+            Self::Tcp => "tcp/127.0.0.1:0".to_owned(),
+            Self::Unix => unix_endpoint(dir, tag),
+        }
+    }
+}
+
+fn unix_endpoint(dir: &Path, tag: &str) -> String {
+    format!(
+        "unixsock-stream/{}",
+        dir.join(format!("{tag}.sock")).display()
+    )
+}
+
+fn transports(a: &BenchArgs) -> Result<Vec<Transport>> {
+    if a.transports.is_empty() {
+        return Ok(vec![Transport::Tcp]);
+    }
+    let mut v = Vec::new();
+    for t in &a.transports {
+        let t = Transport::parse(t)?;
+        if !v.contains(&t) {
+            v.push(t);
+        }
+    }
+    Ok(v)
+}
+
+fn recorders(a: &BenchArgs) -> Result<Vec<bool>> {
+    if a.recorders.is_empty() {
+        return Ok(vec![!a.no_recorder]);
+    }
+    let mut v = Vec::new();
+    for r in &a.recorders {
+        let r = match r.trim() {
+            "on" | "yes" => true,
+            "off" | "no" => false,
+            other => bail!("--recorder must be on or off, got '{other}'"),
+        };
+        if !v.contains(&r) {
+            v.push(r);
+        }
+    }
+    if a.no_recorder && v.contains(&true) {
+        bail!("--no-recorder contradicts --recorder on");
+    }
+    Ok(v)
+}
+
+/// CPU time (user + system) of this process and of its waited-for children, s
+/// (`/proc/self/stat`, in clock ticks of 1/100 s).
+fn cpu_times() -> Result<(f64, f64)> {
+    let text = std::fs::read_to_string("/proc/self/stat")?;
+    // Fields after the command name (which may hold spaces), from field 3 (state).
+    let rest = text
+        .rsplit_once(')')
+        .map(|(_, r)| r)
+        .ok_or_else(|| anyhow!("/proc/self/stat: no command name"))?;
+    let f: Vec<f64> = rest
+        .split_whitespace()
+        .skip(11)
+        .take(4)
+        .map(|x| x.parse::<f64>().unwrap_or(0.0))
+        .collect();
+    if f.len() < 4 {
+        bail!("/proc/self/stat: too few fields");
+    }
+    let tick = 0.01;
+    Ok(((f[0] + f[1]) * tick, (f[2] + f[3]) * tick))
 }
 
 fn median(v: &[f64]) -> f64 {
@@ -253,13 +777,6 @@ fn parse_groups(v: &[String]) -> Result<Vec<Vec<String>>> {
         out.push(names);
     }
     Ok(out)
-}
-
-fn process_label(groups: &[Vec<String>], node: &str) -> String {
-    groups
-        .iter()
-        .find(|g| g.iter().any(|n| n == node))
-        .map_or_else(|| node.to_owned(), |g| g.join("+"))
 }
 
 fn count_processes(s: &Scenario, groups: &[Vec<String>]) -> usize {
@@ -306,9 +823,16 @@ fn in_process(scenario: &Path, min_wall_s: f64) -> Result<f64> {
     Ok(wall.as_secs_f64() / steps as f64)
 }
 
-/// Runs one placement's measurement in a child started on its cpus.
-fn child_case(a: &BenchArgs, label: &str) -> Result<CaseResult> {
-    let cpus: Cpus = label.parse().map_err(|e| anyhow!("--cpus {label}: {e}"))?;
+/// Runs one placement's measurements (every transport and recorder case) in a child
+/// started on its cpus.
+fn child_case(
+    a: &BenchArgs,
+    v: &Variant,
+    label: &str,
+    transports: &[Transport],
+) -> Result<Vec<CaseResult>> {
+    let (rule, spread) = split_parts(label);
+    let cpus: Cpus = rule.parse().map_err(|e| anyhow!("--cpus {label}: {e}"))?;
     let plan = placement::Placement::new(&cpus, 1, "--cpus")?.plan(0);
     let exe = std::env::current_exe()?;
     let mut c = Command::new(exe);
@@ -316,15 +840,24 @@ fn child_case(a: &BenchArgs, label: &str) -> Result<CaseResult> {
         .arg("--child")
         .arg(label)
         .arg("--scenario")
-        .arg(&a.scenario)
+        .arg(&v.scenario)
         .args(["--steps", &a.steps.to_string()])
         .args(["--pings", &a.pings.to_string()])
         .args(["--repeat", &a.repeat.to_string()]);
-    for g in &a.colocate {
+    for g in &v.colocate {
         c.args(["--colocate", g]);
     }
-    if a.no_recorder {
-        c.arg("--no-recorder");
+    for t in transports {
+        c.args(["--transport", t.name()]);
+    }
+    for r in recorders(a)? {
+        c.args(["--recorder", if r { "on" } else { "off" }]);
+    }
+    for f in &a.zenoh_config {
+        c.arg("--zenoh-config").arg(f);
+    }
+    if let Some(m) = spread {
+        c.args(["--spread", m.name()]);
     }
     c.stdout(Stdio::piped());
     // The child and everything it starts share the plan's cpus (the nodes' set: the
@@ -337,56 +870,137 @@ fn child_case(a: &BenchArgs, label: &str) -> Result<CaseResult> {
         bail!("the benchmark of placement {label} failed: {}", out.status);
     }
     let text = String::from_utf8_lossy(&out.stdout);
-    let line = text
-        .lines()
-        .find_map(|l| l.strip_prefix("BENCH-RESULT "))
-        .ok_or_else(|| anyhow!("the benchmark of placement {label} printed no result"))?;
-    let mut r: CaseResult = serde_json::from_str(line)?;
-    r.placement = format!("{label} ({})", plan.describe());
-    Ok(r)
+    let mut v = Vec::new();
+    for line in text.lines().filter_map(|l| l.strip_prefix("BENCH-RESULT ")) {
+        let mut r: CaseResult = serde_json::from_str(line)?;
+        r.placement = format!("{label} ({})", plan.describe());
+        v.push(r);
+    }
+    if v.is_empty() {
+        bail!("the benchmark of placement {label} printed no result");
+    }
+    Ok(v)
 }
 
-fn measure_case(a: &BenchArgs, label: &str, groups: &[Vec<String>]) -> Result<CaseResult> {
-    let rtt = round_trip(a.pings)?;
-    let mut step_s = Vec::new();
-    let mut last = None;
-    for i in 0..a.repeat {
-        let (s, _t) = with_steps(&a.scenario, a.steps, &format!("d{i}"))?;
-        let dir = std::env::temp_dir().join(format!("asesim-bench-{}-{i}", std::process::id()));
-        std::fs::create_dir_all(&dir)?;
-        let summary = distributed(&s, &dir, !a.no_recorder, groups);
-        let _ = std::fs::remove_dir_all(&dir);
-        let summary = summary?;
-        step_s.push(summary.wall.as_secs_f64() / a.steps as f64);
-        last = Some((summary, s.critical_path(&|n| process_label(groups, n))));
-    }
-    let Some((summary, cp)) = last else {
-        bail!("no run");
+/// Every (transport, recorder) case of one placement, in this process (the child):
+/// the round trip of each transport, then the distributed runs, the cases interleaved
+/// within each repeat so that a drift of the machine touches them alike.
+fn measure_case(
+    a: &BenchArgs,
+    label: &str,
+    groups: &[Vec<String>],
+    transports: &[Transport],
+    recorders: &[bool],
+) -> Result<Vec<CaseResult>> {
+    let configs: Vec<Option<PathBuf>> = if a.zenoh_config.is_empty() {
+        vec![None]
+    } else {
+        a.zenoh_config.iter().cloned().map(Some).collect()
     };
+    // The round trip of each (configuration, transport).
+    let mut rtts = Vec::new();
+    for c in &configs {
+        set_zenoh_config(c.clone());
+        for &t in transports {
+            rtts.push(((c.clone(), t), round_trip(a.pings, t)?));
+        }
+    }
+    let cases: Vec<(Transport, bool, Option<PathBuf>)> = configs
+        .iter()
+        .flat_map(|c| {
+            transports
+                .iter()
+                .flat_map(move |&t| recorders.iter().map(move |&r| (t, r, c.clone())))
+        })
+        .collect();
+    let mut step_s: Vec<Vec<f64>> = vec![Vec::new(); cases.len()];
+    let mut cpu_kids: Vec<Vec<f64>> = vec![Vec::new(); cases.len()];
+    let mut cpu_self: Vec<Vec<f64>> = vec![Vec::new(); cases.len()];
+    let mut last: Vec<Option<(zbus::RunSummary, lockstep::CriticalPath)>> =
+        (0..cases.len()).map(|_| None).collect();
+    // The CPU time of a run of one step: what starting, joining and ending cost, taken
+    // off the CPU time of each measured run.
+    let mut cpu_base: Vec<(f64, f64)> = Vec::new();
+    for (ci, (t, record, zc)) in cases.iter().enumerate() {
+        let (t, record) = (*t, *record);
+        set_zenoh_config(zc.clone());
+        let tag = format!("b{ci}{}{}", t.name(), if record { "r" } else { "n" });
+        let (s, _t) = with_steps(&a.scenario, 1, &tag)?;
+        let dir = std::env::temp_dir().join(format!("asesim-bench-{}-{tag}", std::process::id()));
+        std::fs::create_dir_all(&dir)?;
+        let before = cpu_times()?;
+        let r = distributed(&s, &dir, record, groups, t);
+        let after = cpu_times()?;
+        let _ = std::fs::remove_dir_all(&dir);
+        r?;
+        cpu_base.push((after.0 - before.0, after.1 - before.1));
+    }
+    for i in 0..a.repeat {
+        for (k, (t, record, zc)) in cases.iter().enumerate() {
+            let (t, record) = (*t, *record);
+            set_zenoh_config(zc.clone());
+            let tag = format!("d{i}c{k}{}{}", t.name(), if record { "r" } else { "n" });
+            let (s, _t) = with_steps(&a.scenario, a.steps, &tag)?;
+            let dir =
+                std::env::temp_dir().join(format!("asesim-bench-{}-{tag}", std::process::id()));
+            std::fs::create_dir_all(&dir)?;
+            let before = cpu_times()?;
+            let summary = distributed(&s, &dir, record, groups, t);
+            let after = cpu_times()?;
+            let _ = std::fs::remove_dir_all(&dir);
+            let summary = summary?;
+            step_s[k].push(summary.wall.as_secs_f64() / a.steps as f64);
+            let (b_self, b_kids) = cpu_base.get(k).copied().unwrap_or_default();
+            cpu_self[k].push(after.0 - before.0 - b_self);
+            cpu_kids[k].push(after.1 - before.1 - b_kids);
+            last[k] = Some((summary, s.critical_path(&|n| process_label(groups, n))));
+        }
+    }
     let s = |ns: u64| ns as f64 * 1e-9;
-    Ok(CaseResult {
-        placement: label.to_owned(),
-        rtt_p50_s: rtt.0,
-        rtt_p90_s: rtt.1,
-        step_s,
-        hops_per_stage: cp.hops_per_stage,
-        steps: a.steps,
-        processes: summary
-            .processes
+    let mut out = Vec::new();
+    for (k, (t, record, zc)) in cases.iter().enumerate() {
+        let (t, record) = (*t, *record);
+        let Some((summary, cp)) = last[k].take() else {
+            bail!("no run");
+        };
+        let (p50, p90) = rtts
             .iter()
-            .map(|f| Proc {
-                name: f.node.clone(),
-                deliveries: f.deliveries,
-                unused: f.unused_deliveries,
-                publications: f.publications,
-                running_s: s(f.running_ns),
-                compute_s: s(f.compute_ns),
-                publish_s: s(f.publish_ns),
-                transit_s: s(f.transit_ns),
-                timed: f.timed_deliveries,
-            })
-            .collect(),
-    })
+            .find(|((c, x), _)| c == zc && *x == t)
+            .map_or((f64::NAN, f64::NAN), |(_, r)| *r);
+        let cl = config_label(zc.as_deref());
+        out.push(CaseResult {
+            placement: label.to_owned(),
+            transport: if cl.is_empty() {
+                t.name().to_owned()
+            } else {
+                format!("{}/{cl}", t.name())
+            },
+            recorder: record,
+            cpu_children_s: std::mem::take(&mut cpu_kids[k]),
+            cpu_coordinator_s: std::mem::take(&mut cpu_self[k]),
+            rtt_p50_s: p50,
+            rtt_p90_s: p90,
+            step_s: std::mem::take(&mut step_s[k]),
+            hops_per_stage: cp.hops_per_stage,
+            steps: a.steps,
+            processes: summary
+                .processes
+                .iter()
+                .map(|f| Proc {
+                    name: f.node.clone(),
+                    deliveries: f.deliveries,
+                    unused: f.unused_deliveries,
+                    publications: f.publications,
+                    running_s: s(f.running_ns),
+                    compute_s: s(f.compute_ns),
+                    publish_s: s(f.publish_ns),
+                    transit_s: s(f.transit_ns),
+                    timed: f.timed_deliveries,
+                })
+                .collect(),
+        });
+    }
+    Ok(out)
 }
 
 /// A copy of the scenario with `steps` steps, written beside the original (so that
@@ -432,33 +1046,54 @@ fn distributed(
     dir: &Path,
     record: bool,
     groups: &[Vec<String>],
+    transport: Transport,
 ) -> Result<zbus::RunSummary> {
     let bins = crate::launch::bin_dir()?;
-    let port = free_port()?;
-    let hub = format!("tcp/127.0.0.1:{port}");
+    // --spread: where the recorder and each node process go within this process's
+    // cpus (None: they inherit the whole set).
+    let allowed = placement::allowed_cpus()?;
+    let part = parts(s, groups);
+    let node_cpus = |name: &str| -> Option<Vec<usize>> {
+        match spread() {
+            Some(Spread::Parts) => {
+                let k = part.get(name)?;
+                allowed.get(k % allowed.len().max(1)).map(|&c| vec![c])
+            }
+            Some(Spread::RecorderApart) if allowed.len() > 1 => {
+                Some(allowed[..allowed.len() - 1].to_vec())
+            }
+            _ => None,
+        }
+    };
+    let recorder_cpus: Option<Vec<usize>> = match spread() {
+        Some(Spread::RecorderApart) if allowed.len() > 1 => allowed.last().map(|&c| vec![c]),
+        _ => None,
+    };
+    let hub = transport.hub(dir, "clock")?;
     let run_id = s.run().name.clone();
     let scen = s.path.display().to_string();
     let mut kids = Kids(Vec::new());
     let z = zbus::ZenohArgs {
         listen: vec![hub.clone()],
+        zenoh_config: zenoh_config(),
         ..Default::default()
     };
-    let common = [
-        "--scenario",
-        &scen,
-        "--run-id",
-        &run_id,
-        "--connect",
-        &hub,
-        "--listen",
-        "tcp/127.0.0.1:0",
-    ];
+    // Every peer connects to the coordinator and listens on an endpoint of its own,
+    // through which gossip meshes the peers.
+    let common = |c: &mut Command, own: &str| {
+        c.args(["--scenario", &scen, "--run-id", &run_id])
+            .args(["--connect", &hub, "--listen"])
+            .arg(transport.own(dir, own));
+        with_zenoh_config(c);
+    };
     if record {
         let mut c = Command::new(bins.join("asesim-recorder"));
-        c.args(common);
+        common(&mut c, "recorder");
         c.arg("--out").arg(dir.join("bench.mcap"));
-        kids.0
-            .push(c.spawn().context("cannot start asesim-recorder")?);
+        kids.0.push(
+            placement::spawn(&mut c, recorder_cpus.as_deref())
+                .context("cannot start asesim-recorder")?,
+        );
     }
     let mut started: Vec<String> = Vec::new();
     for n in &s.nodes {
@@ -482,10 +1117,12 @@ fn distributed(
             bins.join(n.discipline.binary)
         };
         let mut c = Command::new(&bin);
-        c.args(common).arg("--hop-timing");
+        common(&mut c, &format!("p{}", kids.0.len()));
+        c.arg("--hop-timing");
         c.args(["--node", &group.join(",")]);
+        let cpu = node_cpus(name);
         kids.0.push(
-            c.spawn()
+            placement::spawn(&mut c, cpu.as_deref())
                 .with_context(|| format!("cannot start {}", bin.display()))?,
         );
         started.extend(group);
@@ -502,25 +1139,225 @@ fn distributed(
     Ok(summary)
 }
 
+/// The child's `--spread`.
+static SPREAD: Mutex<Option<Spread>> = Mutex::new(None);
+
+fn spread() -> Option<Spread> {
+    SPREAD.lock().ok().and_then(|g| *g)
+}
+
+/// The connected part (0, 1, ...) of every node: nodes joined by a wire, or by sharing
+/// a process, are in one part; parts are numbered in the order of their first node.
+fn parts(s: &Scenario, groups: &[Vec<String>]) -> BTreeMap<String, usize> {
+    let names: Vec<&str> = s.nodes.iter().map(|n| n.config.name.as_str()).collect();
+    let index = |n: &str| names.iter().position(|x| *x == n);
+    let mut up: Vec<usize> = (0..names.len()).collect();
+    fn root(up: &mut [usize], mut i: usize) -> usize {
+        while up[i] != i {
+            up[i] = up[up[i]];
+            i = up[i];
+        }
+        i
+    }
+    let mut join = |a: usize, b: usize| {
+        let (ra, rb) = (root(&mut up, a), root(&mut up, b));
+        if ra != rb {
+            up[ra.max(rb)] = ra.min(rb);
+        }
+    };
+    for (i, n) in s.nodes.iter().enumerate() {
+        for src in &n.sources {
+            if let Some(j) = index(&src.node) {
+                join(i, j);
+            }
+        }
+    }
+    for g in groups {
+        let ids: Vec<usize> = g.iter().filter_map(|n| index(n)).collect();
+        for w in ids.windows(2) {
+            join(w[0], w[1]);
+        }
+    }
+    let mut number: BTreeMap<usize, usize> = BTreeMap::new();
+    let mut out = BTreeMap::new();
+    for (i, n) in names.iter().enumerate() {
+        let r = root(&mut up, i);
+        let k = number.len();
+        let k = *number.entry(r).or_insert(k);
+        out.insert((*n).to_owned(), k);
+    }
+    out
+}
+
 fn free_port() -> Result<u16> {
     let l = std::net::TcpListener::bind("127.0.0.1:0")?;
     Ok(l.local_addr()?.port())
 }
 
-/// p50 and p90 of the round trip of a 256-byte message to a second process and back,
+/// p50 and p90 of the round trip of a 256-byte message to a second process and back
+/// over `transport`,
 /// with subscriber callbacks on both ends (each ping is sent from the callback that
 /// received the previous pong): the same path a lockstep hop takes.
-fn round_trip(n: usize) -> Result<(f64, f64)> {
-    let port = free_port()?;
-    let ep = format!("tcp/127.0.0.1:{port}");
-    let z = zbus::ZenohArgs {
-        listen: vec![ep.clone()],
-        ..Default::default()
+fn round_trip(n: usize, transport: Transport) -> Result<(f64, f64)> {
+    round_trip_shaped(n, transport, RttShape::default())
+}
+
+fn round_trip_shaped(n: usize, transport: Transport, shape: RttShape) -> Result<(f64, f64)> {
+    let dir = std::env::temp_dir().join(format!("asesim-bench-rtt-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let r = round_trip_on(n, &transport.hub(&dir, "ping")?, shape);
+    let _ = std::fs::remove_dir_all(&dir);
+    r
+}
+
+/// The keys of a round trip: the subscribers on the exact keys of the pings and pongs
+/// (`asesim/bench/ping/1`) or on wildcards (`asesim/bench/ping/*`), and `extra` other
+/// subscriptions declared by each end, which fill both ends' routing tables.
+#[derive(Debug, Clone, Copy)]
+struct RttShape {
+    wildcard: bool,
+    extra: usize,
+    /// Payload of a ping, bytes.
+    bytes: usize,
+    /// Connect to the endpoint (a pong started elsewhere answers) instead of listening
+    /// on it and starting the pong.
+    remote: bool,
+}
+
+impl Default for RttShape {
+    fn default() -> Self {
+        Self {
+            wildcard: false,
+            extra: 0,
+            bytes: 256,
+            remote: false,
+        }
+    }
+}
+
+impl RttShape {
+    fn sub_key(self, what: &str) -> String {
+        if self.wildcard {
+            format!("asesim/bench/{what}/*")
+        } else {
+            format!("asesim/bench/{what}/1")
+        }
+    }
+
+    fn pub_key(what: &str) -> String {
+        format!("asesim/bench/{what}/1")
+    }
+
+    /// Declares the extra subscriptions (kept while the returned values live).
+    fn extra_subscribers(
+        self,
+        session: &zenoh::Session,
+        side: &str,
+    ) -> Result<Vec<zenoh::pubsub::Subscriber<()>>> {
+        (0..self.extra)
+            .map(|i| {
+                session
+                    .declare_subscriber(format!("asesim/bench/extra/{side}{i}/*"))
+                    .callback(|_| {})
+                    .wait()
+                    .map_err(|e| anyhow!("{e}"))
+            })
+            .collect()
+    }
+}
+
+/// `--rtt-bytes`: the round trip against the payload size.
+fn rtt_sizes(a: &BenchArgs, transports: &[Transport]) -> Result<()> {
+    println!(
+        "round trip (p50 / p90, us) against the payload, {} pings{}",
+        a.pings,
+        zenoh_config().map_or_else(String::new, |f| format!(", zenoh config {}", f.display()))
+    );
+    for &t in transports {
+        for &bytes in &a.rtt_bytes {
+            let r = round_trip_shaped(
+                a.pings,
+                t,
+                RttShape {
+                    bytes: bytes.max(1),
+                    ..RttShape::default()
+                },
+            )?;
+            println!(
+                "{:<6} {:>9} B {:>9.1} / {:>9.1}",
+                t.name(),
+                bytes,
+                r.0 * 1e6,
+                r.1 * 1e6
+            );
+        }
+    }
+    Ok(())
+}
+
+/// `--rtt-tables`: the round trip against the size of the routing tables.
+fn rtt_tables(a: &BenchArgs, transports: &[Transport]) -> Result<()> {
+    println!(
+        "round trip (p50 / p90, us) against other subscriptions declared by each end, {} pings",
+        a.pings
+    );
+    println!(
+        "{:<6} {:>7} {:>22} {:>22}",
+        "trans", "extra", "exact subscriber key", "wildcard (.../*)"
+    );
+    for &t in transports {
+        for extra in [0usize, 50, 200, 800] {
+            let e = round_trip_shaped(
+                a.pings,
+                t,
+                RttShape {
+                    wildcard: false,
+                    extra,
+                    ..RttShape::default()
+                },
+            )?;
+            let w = round_trip_shaped(
+                a.pings,
+                t,
+                RttShape {
+                    wildcard: true,
+                    extra,
+                    ..RttShape::default()
+                },
+            )?;
+            println!(
+                "{:<6} {:>7} {:>11.1} / {:>7.1} {:>11.1} / {:>7.1}",
+                t.name(),
+                extra,
+                e.0 * 1e6,
+                e.1 * 1e6,
+                w.0 * 1e6,
+                w.1 * 1e6
+            );
+        }
+    }
+    Ok(())
+}
+
+fn round_trip_on(n: usize, ep: &str, shape: RttShape) -> Result<(f64, f64)> {
+    let ep = ep.to_owned();
+    let z = if shape.remote {
+        zbus::ZenohArgs {
+            connect: vec![ep.clone()],
+            zenoh_config: zenoh_config(),
+            ..Default::default()
+        }
+    } else {
+        zbus::ZenohArgs {
+            listen: vec![ep.clone()],
+            zenoh_config: zenoh_config(),
+            ..Default::default()
+        }
     };
     let session = z.open()?;
     let publ = Arc::new(
         session
-            .declare_publisher("asesim/bench/ping")
+            .declare_publisher(RttShape::pub_key("ping"))
             .congestion_control(zenoh::qos::CongestionControl::Block)
             .express(true)
             .wait()
@@ -532,7 +1369,7 @@ fn round_trip(n: usize) -> Result<(f64, f64)> {
         Arc::new(Mutex::new((Vec::with_capacity(n + warm), Instant::now())));
     let count = Arc::new(AtomicUsize::new(0));
     let armed = Arc::new(AtomicUsize::new(0));
-    let payload = vec![0u8; 256];
+    let payload = vec![0u8; shape.bytes.max(1)];
     let sub = {
         let (publ, times, count, armed, payload) = (
             Arc::clone(&publ),
@@ -542,7 +1379,7 @@ fn round_trip(n: usize) -> Result<(f64, f64)> {
             payload.clone(),
         );
         session
-            .declare_subscriber("asesim/bench/pong")
+            .declare_subscriber(shape.sub_key("pong"))
             .callback(move |_| {
                 if armed.load(Ordering::Relaxed) == 0 {
                     let _ = tx.send(());
@@ -563,10 +1400,18 @@ fn round_trip(n: usize) -> Result<(f64, f64)> {
             .wait()
             .map_err(|e| anyhow!("{e}"))?
     };
+    let _extra = shape.extra_subscribers(&session, "ping")?;
     let exe = std::env::current_exe()?;
-    let _kid = Kids(vec![Command::new(exe)
-        .args(["bench", "--pong", &ep])
-        .spawn()?]);
+    let mut pong = Command::new(exe);
+    pong.args(["bench", "--pong", &ep])
+        .args(["--pong-keys", if shape.wildcard { "wild" } else { "exact" }])
+        .args(["--pong-extra", &shape.extra.to_string()]);
+    with_zenoh_config(&mut pong);
+    let _kid = Kids(if shape.remote {
+        Vec::new()
+    } else {
+        vec![pong.spawn()?]
+    });
     // Wait until the echo works.
     let t = Instant::now();
     loop {
@@ -576,8 +1421,9 @@ fn round_trip(n: usize) -> Result<(f64, f64)> {
         if rx.recv_timeout(Duration::from_millis(100)).is_ok() {
             break;
         }
-        if t.elapsed() > Duration::from_secs(20) {
-            bail!("the pong process did not answer within 20 s");
+        let limit = if shape.remote { 60 } else { 20 };
+        if t.elapsed() > Duration::from_secs(limit) {
+            bail!("the pong process did not answer within {limit} s");
         }
     }
     std::thread::sleep(Duration::from_millis(50));
@@ -607,21 +1453,23 @@ fn round_trip(n: usize) -> Result<(f64, f64)> {
     Ok((v[v.len() / 2], v[v.len() * 9 / 10]))
 }
 
-fn pong(ep: &str) -> Result<()> {
+fn pong(ep: &str, shape: RttShape) -> Result<()> {
     let z = zbus::ZenohArgs {
         connect: vec![ep.to_owned()],
+        zenoh_config: zenoh_config(),
         ..Default::default()
     };
     let session = z.open()?;
+    let _extra = shape.extra_subscribers(&session, "pong")?;
     let publ = session
-        .declare_publisher("asesim/bench/pong")
+        .declare_publisher(RttShape::pub_key("pong"))
         .congestion_control(zenoh::qos::CongestionControl::Block)
         .express(true)
         .wait()
         .map_err(|e| anyhow!("{e}"))?;
     // Answered in the callback itself; ends when the parent kills it.
     let _sub = session
-        .declare_subscriber("asesim/bench/ping")
+        .declare_subscriber(shape.sub_key("ping"))
         .callback(move |s| {
             let _ = publ.put(s.payload().clone()).wait();
         })
@@ -645,7 +1493,10 @@ fn helics(a: &BenchArgs, label: &str, results: &[CaseResult]) -> Result<()> {
     if !script.exists() {
         bail!("--helics: {} not found", script.display());
     }
-    let cpus: Cpus = label.parse().map_err(|e| anyhow!("--cpus {label}: {e}"))?;
+    let cpus: Cpus = split_parts(label)
+        .0
+        .parse()
+        .map_err(|e| anyhow!("--cpus {label}: {e}"))?;
     let plan = placement::Placement::new(&cpus, 1, "--cpus")?.plan(0);
     let mut c = Command::new("python3");
     c.arg(&script)
