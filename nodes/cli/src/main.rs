@@ -231,10 +231,17 @@ fn display(p: &Path) -> String {
 }
 
 fn main() -> ExitCode {
-    // Before any thread: zenoh on one thread (zbus::ZENOH_RUNTIME_DEFAULT), here (the
-    // bench's coordinator and ping, the router) and in every process this one starts.
-    zbus::configure_runtime();
-    match run(Cli::parse()) {
+    // Before any thread: this process (a coordinator in `bench`, a router) keeps
+    // zenoh's own threads; the node processes it starts set their one-thread runtime
+    // themselves (zbus::configure_runtime), and so does the bench's pong, which plays a
+    // node. (A process that forwards must not run zenoh on one thread: see
+    // zbus::configure_runtime.)
+    let cli = Cli::parse();
+    match &cli.command {
+        Cmd::Bench(b) if b.is_pong() => zbus::configure_runtime(),
+        _ => zbus::default_runtime(),
+    }
+    match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("asesim: error: {e:#}");

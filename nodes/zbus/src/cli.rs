@@ -103,7 +103,7 @@ struct RecorderCli {
 
 /// `main` of the recorder binary.
 pub fn recorder_main(disciplines: &[Discipline]) -> u8 {
-    crate::configure_runtime();
+    crate::default_runtime();
     let cli = RecorderCli::parse();
     report(
         "recorder",
@@ -152,7 +152,7 @@ struct ClockCli {
 
 /// `main` of the coordinator binary. Prints the run summary on stdout.
 pub fn clock_main(disciplines: &[Discipline]) -> u8 {
-    crate::configure_runtime();
+    crate::default_runtime();
     let cli = ClockCli::parse();
     report(
         "clock",

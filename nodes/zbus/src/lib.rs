@@ -99,6 +99,6 @@ pub use coordinator::{
 pub use node::{run_node, run_nodes, NodeOptions};
 pub use record::run_recorder;
 pub use session::{
-    configure_runtime, Endpoint, Event, Identity, ZenohArgs, COORDINATOR, HEARTBEAT, RECORDER,
-    ZENOH_RUNTIME_DEFAULT,
+    configure_runtime, default_runtime, Endpoint, Event, Identity, ZenohArgs, COORDINATOR,
+    HEARTBEAT, RECORDER, ZENOH_RUNTIME_DEFAULT,
 };

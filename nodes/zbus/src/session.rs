@@ -109,12 +109,28 @@ impl ZenohArgs {
 pub const ZENOH_RUNTIME_DEFAULT: &str =
     "(rx: (worker_threads: 1), tx: (handover: rx), net: (handover: rx), acc: (handover: rx), app: (handover: rx))";
 
-/// Sets `ZENOH_RUNTIME` to [`ZENOH_RUNTIME_DEFAULT`] unless the user has set it. zenoh
-/// reads it once, when it first starts a runtime, so call this first thing in `main`,
-/// before any other thread exists (child processes inherit it).
+/// Sets `ZENOH_RUNTIME` to [`ZENOH_RUNTIME_DEFAULT`] unless the user has set it: the
+/// runtime of a discipline node. zenoh reads it once, when it first starts a runtime,
+/// so call this first thing in `main`, before any other thread exists.
+///
+/// Only for processes whose callbacks publish a bounded amount (a lockstep node: at
+/// most a step or two in flight). A process that forwards others' traffic (a router)
+/// or sends unboundedly must keep zenoh's own transmit thread ([`default_runtime`]):
+/// on one thread, a receive callback blocked on a full transmit queue would wait for a
+/// transmit task that cannot run.
 pub fn configure_runtime() {
     if std::env::var_os("ZENOH_RUNTIME").is_none() {
         std::env::set_var("ZENOH_RUNTIME", ZENOH_RUNTIME_DEFAULT);
+    }
+}
+
+/// zenoh's own runtime (several threads) for this process, unless the user chose one:
+/// removes `ZENOH_RUNTIME` if it is [`ZENOH_RUNTIME_DEFAULT`] (inherited from a parent
+/// that set it). For the coordinator, the recorder and a router. Call it first thing in
+/// `main`, before any other thread exists.
+pub fn default_runtime() {
+    if std::env::var("ZENOH_RUNTIME").is_ok_and(|v| v == ZENOH_RUNTIME_DEFAULT) {
+        std::env::remove_var("ZENOH_RUNTIME");
     }
 }
 
