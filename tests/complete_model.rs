@@ -106,7 +106,10 @@ fn complete_model_grouped_three_ways_equals_in_process() {
             r.stdout
         );
         assert!(
-            r.stdout.contains(&format!("critical path {hops} hops/stage, {} per step", 4 * hops)),
+            r.stdout.contains(&format!(
+                "critical path {hops} hops/stage, {} per step",
+                4 * hops
+            )),
             "{groups:?}: {}",
             r.stdout
         );
@@ -135,13 +138,31 @@ fn critical_path_counts_only_wires_between_processes() {
     let one = s.critical_path(&|n| n.to_owned());
     assert_eq!((one.hops_per_stage, s.hops_per_stage), (2, 2));
     assert_eq!(one.crossing.len(), 4, "{:?}", one.crossing);
-    let pair = s.critical_path(&|n| if n == "mass_b" { "b".into() } else { "a".into() });
+    let pair = s.critical_path(&|n| {
+        if n == "mass_b" {
+            "b".into()
+        } else {
+            "a".into()
+        }
+    });
     assert_eq!(pair.hops_per_stage, 2, "{pair:?}");
-    assert_eq!(pair.chain, ["mass_b/state", "coupling/force_on_b", "mass_b"]);
+    assert_eq!(
+        pair.chain,
+        ["mass_b/state", "coupling/force_on_b", "mass_b"]
+    );
     let all = s.critical_path(&|_| "all".into());
     assert_eq!((all.hops_per_stage, all.crossing.len()), (0, 0));
     let c = load("f16_complete.toml");
-    let cp = c.critical_path(&|n| if n == "pilot" { "p".into() } else { "rest".into() });
+    let cp = c.critical_path(&|n| {
+        if n == "pilot" {
+            "p".into()
+        } else {
+            "rest".into()
+        }
+    });
     assert_eq!(cp.hops_per_stage, 0, "{cp:?}");
-    assert_eq!(cp.crossing, [("pilot/commands".to_owned(), "fcs".to_owned())]);
+    assert_eq!(
+        cp.crossing,
+        [("pilot/commands".to_owned(), "fcs".to_owned())]
+    );
 }
