@@ -140,16 +140,38 @@ fn every_process_of_a_run_goes_where_asked_and_no_bit_changes() {
         ]
     );
 
-    // The default rule: every process on one allowed cpu (the least busy one, with two
-    // or more), the one the run names.
+    // The default rule: the nodes on one allowed cpu (the least busy one), the
+    // coordinator and the recorder on the others (with two or more), as the run says.
     let (stdout, masks) = run_and_watch(&d.join("auto.mcap"), &[]);
     if cpus.len() >= 2 {
-        let chosen = cpus
-            .iter()
-            .find(|c| stdout.contains(&format!("placement: auto -> every process on cpu {c} ")))
-            .unwrap_or_else(|| panic!("no allowed cpu named: {stdout}"));
+        let line = stdout
+            .lines()
+            .find(|l| l.starts_with("placement: auto -> nodes on cpu "))
+            .unwrap_or_else(|| panic!("no placement line: {stdout}"));
+        let after = |key: &str| {
+            let rest = &line[line.find(key).unwrap_or_else(|| panic!("{line}")) + key.len()..];
+            rest.split([',', ' ']).next().unwrap().to_owned()
+        };
+        let nodes = after("nodes on cpu ");
+        let watchers = line
+            .split("coordinator and recorder on ")
+            .nth(1)
+            .and_then(|r| r.split(" (allowed").next())
+            .map(|r| {
+                r.trim_start_matches("cpus ")
+                    .trim_start_matches("cpu ")
+                    .to_owned()
+            })
+            .unwrap_or_else(|| panic!("{line}"));
+        assert!(cpus.contains(&nodes.parse().unwrap()), "{line}");
+        assert_ne!(nodes, watchers, "{line}");
         for (name, m) in &masks {
-            assert!(m.iter().all(|x| *x == chosen.to_string()), "{name}: {m:?}");
+            let want = if name.starts_with("asesim-oscillat") {
+                &nodes
+            } else {
+                &watchers
+            };
+            assert!(m.iter().all(|x| x == want), "{name}: {m:?} ({line})");
         }
     } else {
         assert!(

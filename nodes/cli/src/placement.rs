@@ -119,6 +119,14 @@ pub fn parse_list(s: &str) -> Result<Vec<usize>, String> {
     Ok(out)
 }
 
+/// "cpu 1" or "cpus 2-3".
+fn on_cpus(cpus: &[usize]) -> String {
+    match cpus {
+        [one] => format!("cpu {one}"),
+        l => format!("cpus {}", format_list(l)),
+    }
+}
+
 /// A sorted cpu list in the short form (`0-3,6`).
 pub fn format_list(cpus: &[usize]) -> String {
     let mut parts: Vec<String> = Vec::new();
@@ -160,8 +168,7 @@ impl Plan {
     pub fn describe(&self) -> String {
         let on = |c: &Option<Vec<usize>>| match c {
             None => "left to the scheduler".to_owned(),
-            Some(l) if l.len() == 1 => format!("on cpu {}", l[0]),
-            Some(l) => format!("on cpus {}", format_list(l)),
+            Some(l) => format!("on {}", on_cpus(l)),
         };
         if self.clock == self.nodes && self.recorder == self.nodes {
             return match &self.nodes {
@@ -176,6 +183,13 @@ impl Plan {
                 on(&self.recorder)
             );
         }
+        if self.clock == self.recorder {
+            return format!(
+                "nodes {}, coordinator and recorder {}",
+                on(&self.nodes),
+                on(&self.recorder)
+            );
+        }
         format!(
             "nodes {}, coordinator {}, recorder {}",
             on(&self.nodes),
@@ -186,20 +200,39 @@ impl Plan {
 }
 
 /// The rule behind `auto`, as a pure function: `allowed` is the process's allowed cpus
-/// (sorted), `concurrent` how many runs go at once on this host (a sweep's threads),
+/// in the order they are handed out (least busy first, see [`Placement::new`]), `concurrent` how many runs go at once on this host (a sweep's threads),
 /// `slot` which of them this is (0-based, below `concurrent`).
 ///
-/// Every process of run `slot` goes on cpu `allowed[slot mod n]`: the coordinator, the
-/// recorder and every node on one cpu, so that no hand-over in the run wakes another
-/// cpu (measured: docs/distributed.md, "CPU placement"), and runs at once on distinct
-/// cpus while there are enough. With one allowed cpu there is nothing to choose.
+/// - Every node of run `slot` goes on cpu `allowed[slot mod n]`: a lockstep run is a
+///   chain of waits, and no hand-over between its nodes then wakes another cpu.
+/// - The coordinator and the recorder, which watch the run but are not in that chain
+///   (no node waits for them), go on the cpus that no run's nodes use,
+///   `allowed[concurrent..]`, when there are any; their work (the recorder encodes and
+///   compresses every step's outputs) then runs beside the chain instead of in it.
+///   Otherwise they go with their run's nodes.
+/// - With one allowed cpu there is nothing to choose: left alone.
+///
+/// Measured on a 2-vCPU VM (docs/distributed.md, "CPU placement").
 pub fn auto_plan(allowed: &[usize], concurrent: usize, slot: usize) -> Plan {
-    let _ = concurrent;
-    if allowed.len() < 2 {
+    let n = allowed.len();
+    if n < 2 {
         return Plan::default();
     }
-    let cpu = allowed[slot % allowed.len()];
-    Plan::all(Some(vec![cpu]))
+    let nodes = vec![allowed[slot % n]];
+    let spare = allowed
+        .get(concurrent.max(1)..)
+        .unwrap_or_default()
+        .to_vec();
+    let watchers = if spare.is_empty() {
+        nodes.clone()
+    } else {
+        spare
+    };
+    Plan {
+        clock: Some(watchers.clone()),
+        recorder: Some(watchers),
+        nodes: Some(nodes),
+    }
 }
 
 /// The placement of the runs of one command (one run, or a sweep's points), resolved
@@ -287,11 +320,26 @@ impl Placement {
                 format!("placement: auto -> left to the scheduler (one cpu allowed: {allowed})")
             }
             Cpus::Auto if self.concurrent > 1 => {
-                let n = self.allowed.len();
-                format!(
-                    "placement: auto -> each of {} runs at once on one cpu of {allowed} (run i on the (i mod {n})-th), every process of a run on its cpu",
-                    self.concurrent
-                )
+                let (n, c) = (self.allowed.len(), self.concurrent);
+                let order: Vec<String> = self.order.iter().map(|c| c.to_string()).collect();
+                let nodes = if c <= n {
+                    format!(
+                        "the nodes of each on a cpu of its own ({})",
+                        order[..c].join(", ")
+                    )
+                } else {
+                    format!(
+                        "the nodes of run i on the (i mod {n})-th of cpus {}",
+                        order.join(",")
+                    )
+                };
+                let mut spare = self.order.get(c..).unwrap_or_default().to_vec();
+                spare.sort_unstable();
+                let watchers = match spare.as_slice() {
+                    [] => "each run's coordinator and recorder with its nodes".to_owned(),
+                    spare => format!("coordinators and recorders on {}", on_cpus(spare)),
+                };
+                format!("placement: auto -> {c} runs at once, {nodes}; {watchers}")
             }
             Cpus::Auto => format!(
                 "placement: auto -> {} (allowed: {allowed})",
@@ -490,24 +538,39 @@ mod tests {
         assert_eq!(Cpus::List(vec![0, 1, 3]).to_string(), "0-1,3");
     }
 
+    fn plan(nodes: usize, watchers: &[usize]) -> Plan {
+        Plan {
+            clock: Some(watchers.to_vec()),
+            recorder: Some(watchers.to_vec()),
+            nodes: Some(vec![nodes]),
+        }
+    }
+
     #[test]
-    fn auto_puts_a_run_on_one_cpu_and_runs_at_once_apart() {
-        let one = |c: usize| Plan::all(Some(vec![c]));
-        // One run, two cpus: everything on the first.
-        assert_eq!(auto_plan(&[0, 1], 1, 0), one(0));
+    fn auto_puts_a_runs_nodes_on_one_cpu_and_the_watchers_beside() {
+        // One run, two cpus: the nodes on the first, coordinator and recorder on the other.
+        assert_eq!(auto_plan(&[0, 1], 1, 0), plan(0, &[1]));
         // Started under `taskset -c 1` or `-c 2-3`: the allowed set is what counts.
         assert_eq!(auto_plan(&[1], 1, 0), Plan::default());
-        assert_eq!(auto_plan(&[2, 3], 1, 0), one(2));
-        // A sweep, two points at once on two cpus: one each.
-        assert_eq!(auto_plan(&[0, 1], 2, 0), one(0));
-        assert_eq!(auto_plan(&[0, 1], 2, 1), one(1));
-        // More points than cpus: point i on the (i mod n)-th.
-        assert_eq!(auto_plan(&[0, 1], 3, 2), one(0));
-        assert_eq!(auto_plan(&[4, 6, 7], 4, 3), one(4));
-        assert_eq!(auto_plan(&[4, 6, 7], 4, 2), one(7));
-        // One cpu: nothing to choose, left alone.
+        assert_eq!(auto_plan(&[2, 3], 1, 0), plan(2, &[3]));
+        // More cpus: the watchers take all that the nodes do not.
+        assert_eq!(auto_plan(&[0, 1, 2, 3], 1, 0), plan(0, &[1, 2, 3]));
+        // A sweep, two points at once on two cpus: each point's processes on a cpu of
+        // its own (no spare cpu for the watchers).
+        assert_eq!(auto_plan(&[0, 1], 2, 0), plan(0, &[0]));
+        assert_eq!(auto_plan(&[0, 1], 2, 1), plan(1, &[1]));
+        // Two points on four cpus: nodes on 0 and 1, every watcher on 2-3.
+        assert_eq!(auto_plan(&[0, 1, 2, 3], 2, 0), plan(0, &[2, 3]));
+        assert_eq!(auto_plan(&[0, 1, 2, 3], 2, 1), plan(1, &[2, 3]));
+        // More points than cpus: point i on the (i mod n)-th, with its watchers.
+        assert_eq!(auto_plan(&[0, 1], 3, 2), plan(0, &[0]));
+        assert_eq!(auto_plan(&[4, 6, 7], 4, 3), plan(4, &[4]));
+        assert_eq!(auto_plan(&[4, 6, 7], 4, 2), plan(7, &[7]));
+        // One cpu (or none readable): nothing to choose, left alone.
         assert_eq!(auto_plan(&[0], 4, 3), Plan::default());
         assert_eq!(auto_plan(&[], 1, 0), Plan::default());
+        // A zero count of runs is taken as one.
+        assert_eq!(auto_plan(&[0, 1], 0, 0), plan(0, &[1]));
     }
 
     #[test]
@@ -534,27 +597,42 @@ mod tests {
     #[test]
     fn placements_describe_themselves_in_one_line() {
         let p = |c: Cpus, allowed: Vec<usize>, n| {
-            Placement::with_allowed(&c, allowed, n, "--cpus").unwrap()
+            Placement::with_allowed(&c, allowed, n, "--cpus")
+                .unwrap()
+                .describe()
         };
         assert_eq!(
-            p(Cpus::Auto, vec![0, 1], 1).describe(),
-            "placement: auto -> every process on cpu 0 (allowed: 0-1)"
+            p(Cpus::Auto, vec![0, 1], 1),
+            "placement: auto -> nodes on cpu 0, coordinator and recorder on cpu 1 (allowed: 0-1)"
         );
         assert_eq!(
-            p(Cpus::Auto, vec![3], 1).describe(),
+            p(Cpus::Auto, vec![0, 1, 2, 3], 1),
+            "placement: auto -> nodes on cpu 0, coordinator and recorder on cpus 1-3 (allowed: 0-3)"
+        );
+        assert_eq!(
+            p(Cpus::Auto, vec![3], 1),
             "placement: auto -> left to the scheduler (one cpu allowed: 3)"
         );
         assert_eq!(
-            p(Cpus::None, vec![], 1).describe(),
+            p(Cpus::None, vec![], 1),
             "placement: none -> left to the scheduler"
         );
         assert_eq!(
-            p(Cpus::List(vec![0, 1]), vec![0, 1], 1).describe(),
+            p(Cpus::List(vec![0, 1]), vec![0, 1], 1),
             "placement: 0-1 -> every process on cpus 0-1"
         );
-        assert!(p(Cpus::Auto, vec![0, 1], 2)
-            .describe()
-            .contains("each of 2 runs at once"));
+        assert_eq!(
+            p(Cpus::Auto, vec![0, 1], 2),
+            "placement: auto -> 2 runs at once, the nodes of each on a cpu of its own (0, 1); each run's coordinator and recorder with its nodes"
+        );
+        assert_eq!(
+            p(Cpus::Auto, vec![0, 1, 2], 2),
+            "placement: auto -> 2 runs at once, the nodes of each on a cpu of its own (0, 1); coordinators and recorders on cpu 2"
+        );
+        assert_eq!(
+            p(Cpus::Auto, vec![0, 1], 3),
+            "placement: auto -> 3 runs at once, the nodes of run i on the (i mod 2)-th of cpus 0,1; each run's coordinator and recorder with its nodes"
+        );
         let mixed = Plan {
             clock: Some(vec![0]),
             recorder: Some(vec![1]),
@@ -564,6 +642,10 @@ mod tests {
             mixed.describe(),
             "nodes and coordinator on cpu 0, recorder on cpu 1"
         );
+        assert_eq!(
+            Plan::all(Some(vec![2])).describe(),
+            "every process on cpu 2"
+        );
     }
 
     #[test]
@@ -572,8 +654,8 @@ mod tests {
         let a = p.take_slot();
         let b = p.take_slot();
         assert_eq!((a.index, b.index), (0, 1));
-        assert_eq!(p.plan(a.index), Plan::all(Some(vec![0])));
-        assert_eq!(p.plan(b.index), Plan::all(Some(vec![1])));
+        assert_eq!(p.plan(a.index), plan(0, &[0]));
+        assert_eq!(p.plan(b.index), plan(1, &[1]));
         drop(a);
         // The next run takes the slot the finished one freed, not a third.
         let c = p.take_slot();
