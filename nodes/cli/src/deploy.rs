@@ -173,6 +173,11 @@ pub struct DeployArgs {
     /// Only check the deployment (and its scenario), start nothing.
     #[arg(long)]
     check: bool,
+    /// Where this host's processes go (the router too): `none` (default: hosts of one
+    /// deployment may share a machine, e.g. network namespaces), `auto` (every process
+    /// on one cpu, as `asesim run` does) or a cpu list (`0`, `0,1`, `0-1`).
+    #[arg(long, value_name = "LIST|auto|none", default_value = "none")]
+    cpus: crate::placement::Cpus,
 }
 
 pub fn run(a: &DeployArgs) -> Result<()> {
@@ -196,6 +201,11 @@ pub fn run(a: &DeployArgs) -> Result<()> {
         );
     };
     let h = d.host(host, &a.deployment)?;
+    let placement = crate::placement::Placement::new(&a.cpus, 1, "--cpus")?;
+    let plan = placement.plan(0);
+    if a.cpus != crate::placement::Cpus::None {
+        println!("{}", placement.describe());
+    }
     let bins = crate::launch::bin_dir()?;
     let run_id = d.run_id.clone().unwrap_or_else(|| s.run().name.clone());
     let scen = d.scenario.display().to_string();
@@ -223,13 +233,21 @@ pub fn run(a: &DeployArgs) -> Result<()> {
         if let Some(z) = &h.zenoh_config {
             c.arg("--zenoh-config").arg(z);
         }
-        router = Some(c.spawn().context("cannot start the router")?);
+        router = Some(
+            crate::placement::spawn(&mut c, plan.nodes.as_deref())
+                .context("cannot start the router")?,
+        );
         // Clients give up at once if their router is not there yet.
         std::thread::sleep(Duration::from_millis(500));
     }
     let mut procs: Vec<(String, Child)> = Vec::new();
     let mut start = || -> Result<()> {
         for p in &h.run {
+            let cpus = match p.as_str() {
+                CLOCK => &plan.clock,
+                RECORDER => &plan.recorder,
+                _ => &plan.nodes,
+            };
             let mut c = match p.as_str() {
                 CLOCK => {
                     let mut c = Command::new(bins.join("asesim-clock"));
@@ -266,7 +284,8 @@ pub fn run(a: &DeployArgs) -> Result<()> {
             };
             c.args(["--scenario", &scen, "--run-id", &run_id])
                 .args(&zenoh);
-            let child = c.spawn().with_context(|| format!("cannot start {p}"))?;
+            let child = crate::placement::spawn(&mut c, cpus.as_deref())
+                .with_context(|| format!("cannot start {p}"))?;
             procs.push((p.clone(), child));
         }
         Ok(())
