@@ -252,6 +252,16 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     }
     let recorders = recorders(a)?;
     if let Some(label) = &a.child {
+        let cpus: Cpus = split_parts(label)
+            .0
+            .parse()
+            .map_err(|e| anyhow!("--cpus {label}: {e}"))?;
+        let plan = placement::Placement::new(&cpus, 1, "--cpus")?.plan(0);
+        if plan.recorder != plan.nodes {
+            if let Ok(mut g) = RECORDER_CPUS.lock() {
+                *g = plan.recorder;
+            }
+        }
         for r in measure_case(a, label, &groups, &transports, &recorders)? {
             println!("BENCH-RESULT {}", serde_json::to_string(&r)?);
         }
@@ -873,7 +883,15 @@ fn child_case(
     let mut v = Vec::new();
     for line in text.lines().filter_map(|l| l.strip_prefix("BENCH-RESULT ")) {
         let mut r: CaseResult = serde_json::from_str(line)?;
-        r.placement = format!("{label} ({})", plan.describe());
+        // The bench's coordinator runs in the child, on the nodes' cpus.
+        r.placement = if plan.clock == plan.nodes {
+            format!("{label} ({})", plan.describe())
+        } else {
+            format!(
+                "{label} ({}; bench: coordinator with the nodes)",
+                plan.describe()
+            )
+        };
         v.push(r);
     }
     if v.is_empty() {
@@ -1067,7 +1085,8 @@ fn distributed(
     };
     let recorder_cpus: Option<Vec<usize>> = match spread() {
         Some(Spread::RecorderApart) if allowed.len() > 1 => allowed.last().map(|&c| vec![c]),
-        _ => None,
+        // The placement's own cpus for the recorder (e.g. auto's spare cpu).
+        _ => RECORDER_CPUS.lock().ok().and_then(|g| g.clone()),
     };
     let hub = transport.hub(dir, "clock")?;
     let run_id = s.run().name.clone();
@@ -1138,6 +1157,11 @@ fn distributed(
     kids.0.clear();
     Ok(summary)
 }
+
+/// The cpus of the recorder in the placement being measured (`Plan::recorder`), set by
+/// the child from its label; the node processes, the coordinator and the ping-pong use
+/// the child's own cpus (`Plan::nodes`).
+static RECORDER_CPUS: Mutex<Option<Vec<usize>>> = Mutex::new(None);
 
 /// The child's `--spread`.
 static SPREAD: Mutex<Option<Spread>> = Mutex::new(None);
