@@ -82,12 +82,14 @@ ip -n "$NS3" route add 10.201.12.0/24 via 10.201.13.1
 
 H1A=10.201.12.1; H1B=10.201.13.1; H2=10.201.12.2; H3=10.201.13.3
 
-in_ns() { # in_ns NS PLACE cmd...
+# in_ns NS PLACE cmd...: only in a subshell (`in_ns ... &` or `$(in_ns ...)`): it execs,
+# so that $! is the pid of the command itself (ip netns exec and taskset exec too).
+in_ns() {
     local ns=$1 place=$2; shift 2
     if [ "$place" = auto ]; then
-        ip netns exec "$ns" taskset -c 0 "$@"
+        exec ip netns exec "$ns" taskset -c 0 "$@"
     else
-        ip netns exec "$ns" "$@"
+        exec ip netns exec "$ns" "$@"
     fi
 }
 
