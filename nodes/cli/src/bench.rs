@@ -286,6 +286,8 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     }
     // The scenarios to measure: the one given, or its copies for each --scale.
     let scale_dir = std::env::temp_dir().join(format!("asesim-bench-scale-{}", std::process::id()));
+    // Removed however this ends (after the variants, whose files are in it).
+    let _scale_dir = TempDir(scale_dir.clone());
     let mut variants: Vec<Variant> = Vec::new();
     if a.scale.is_empty() {
         variants.push(Variant {
@@ -316,8 +318,8 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     }
     if !a.scale.is_empty() {
         print_scale(&rows);
-        let _ = std::fs::remove_dir_all(&scale_dir);
     }
+    drop(variants);
     Ok(())
 }
 
@@ -1044,6 +1046,14 @@ struct Temp(PathBuf);
 impl Drop for Temp {
     fn drop(&mut self) {
         let _ = std::fs::remove_file(&self.0);
+    }
+}
+
+/// A folder removed (with what it holds) when dropped.
+struct TempDir(PathBuf);
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
     }
 }
 
