@@ -66,8 +66,6 @@ pub fn parse_colocate(s: &Scenario, v: &[String]) -> Result<Vec<Vec<String>>> {
     Ok(out)
 }
 
-
-
 /// The result of a run.
 #[derive(Debug, Clone)]
 pub struct Outcome {
