@@ -78,6 +78,42 @@ pub fn bin_dir() -> Result<PathBuf> {
     Ok(exe.parent().map(Path::to_owned).unwrap_or_default())
 }
 
+/// A folder of its own (mode 0700) for the unix sockets of one run, removed with it.
+struct SocketDir(PathBuf);
+
+impl SocketDir {
+    /// `None` where the socket paths would not fit a unix socket address (108 bytes).
+    fn new() -> Result<Option<Self>> {
+        use std::os::unix::fs::PermissionsExt;
+        static NEXT: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+        let n = NEXT.fetch_add(1, Ordering::Relaxed);
+        let dir = std::env::temp_dir().join(format!("asesim-{}-{n}", std::process::id()));
+        // The longest socket name below is `p999.sock` (and zenoh's `.lock` beside it).
+        if dir.as_os_str().len() + 16 > 100 {
+            return Ok(None);
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir)
+            .with_context(|| format!("cannot create {}", dir.display()))?;
+        std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700))
+            .with_context(|| format!("cannot restrict {}", dir.display()))?;
+        Ok(Some(Self(dir)))
+    }
+
+    fn endpoint(&self, name: &str) -> String {
+        format!(
+            "unixsock-stream/{}",
+            self.0.join(format!("{name}.sock")).display()
+        )
+    }
+}
+
+impl Drop for SocketDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
 fn free_port() -> Result<u16> {
     let l = TcpListener::bind("127.0.0.1:0").context("cannot find a free loopback port")?;
     Ok(l.local_addr()?.port())
@@ -115,14 +151,30 @@ pub fn distributed(l: &Launch) -> Result<Outcome> {
                 .with_context(|| format!("cannot create {}", dir.display()))?;
         }
     }
-    let port = free_port()?;
-    let hub = format!("tcp/127.0.0.1:{port}");
+    // Unix-domain sockets between the processes of one host: 8-16 % faster per step
+    // than TCP loopback on pinned placements, and never slower (BENCHMARKS.md,
+    // "Same-host transport"). TCP where the folder's path would be too long for a
+    // socket address.
+    let sockets = SocketDir::new()?;
+    let hub = match &sockets {
+        Some(d) => d.endpoint("clock"),
+        None => format!("tcp/127.0.0.1:{}", free_port()?),
+    };
+    let next_listen = std::cell::Cell::new(0usize);
+    let listen = || -> String {
+        let i = next_listen.get();
+        next_listen.set(i + 1);
+        match &sockets {
+            Some(d) => d.endpoint(&format!("p{i}")),
+            None => "tcp/127.0.0.1:0".to_owned(),
+        }
+    };
     let scen = l.scenario.display().to_string();
     let common = |c: &mut Command| {
         c.args(["--scenario", &scen, "--run-id", &run_id]);
     };
     let peer = |c: &mut Command| {
-        c.args(["--connect", &hub, "--listen", "tcp/127.0.0.1:0"]);
+        c.args(["--connect", &hub, "--listen", &listen()]);
     };
     let git = recorder::git_revision(l.scenario.parent().unwrap_or(Path::new(".")));
 
