@@ -11,12 +11,13 @@
 # run. Recordings go to recordings/ unless --out says otherwise. Builds in release mode
 # first if needed.
 #
-# CPU placement (--cpus, distributed runs): `auto` (the default) puts every process of
-# the run on one cpu of those this script may use (start it under `taskset -c 1` to
-# choose which): a lockstep run is a chain of waits, and on a small VM waking an idle
-# cpu for each hop costs more than the hop (measured: docs/distributed.md, "CPU
-# placement"). `none` leaves the processes to the scheduler; a list such as `0`, `0,1`
-# or `0-1` confines every process to those cpus. The run prints its placement first.
+# CPU placement (--cpus, distributed runs): `auto` (the default) puts the nodes of the
+# run on one cpu of those this script may use (start it under `taskset -c 1-2` to choose
+# which) and the coordinator and the recorder on the others: a lockstep run is a chain
+# of waits, and on a small VM waking an idle cpu for each hop costs more than the hop
+# (measured: docs/distributed.md, "CPU placement"). `none` leaves the processes to the
+# scheduler; a list such as `0`, `0,1` or `0-1` confines every process to those cpus.
+# The run prints its placement first.
 #
 # --colocate a,b,c (repeatable) runs those nodes in one process (same recording; the
 # summary shows the wires that cross processes and the critical path that remains).

@@ -24,6 +24,7 @@ Examples:
   asesim run configs/scenarios/oscillator.toml             # distributed, one process per node
   asesim run configs/scenarios/oscillator.toml --in-process
   asesim run configs/scenarios/oscillator.toml --realtime 1 --out recordings/osc.mcap
+  asesim run configs/scenarios/oscillator.toml --cpus none   # placement left to the scheduler (default auto)
   asesim check configs/scenarios/*.toml                    # check scenarios without running
   asesim bench                                             # lockstep benchmark (BENCHMARKS.md)
   asesim info recordings/oscillator.mcap                   # channels, counts, times, scenario
@@ -81,10 +82,11 @@ enum Cmd {
         /// Also record Foxglove channels (3D scene, transforms, log): see docs/foxglove.md.
         #[arg(long)]
         foxglove: bool,
-        /// Where the processes of a distributed run go: `auto` (every process on one
-        /// cpu of those this process may use: measured fastest, docs/distributed.md),
-        /// `none` (left to the scheduler) or a cpu list as taskset takes it (`0`,
-        /// `0,1`, `0-1`) to which every process is confined.
+        /// Where the processes of a distributed run go: `auto` (the nodes on one cpu
+        /// of those this process may use, the coordinator and the recorder on the
+        /// others: measured fastest, docs/distributed.md "CPU placement"), `none` (left
+        /// to the scheduler) or a cpu list as taskset takes it (`0`, `0,1`, `0-1`) to
+        /// which every process is confined.
         #[arg(long, value_name = "LIST|auto|none")]
         cpus: Option<placement::Cpus>,
         /// Run these nodes together in one process (repeatable), e.g.

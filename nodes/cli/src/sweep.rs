@@ -37,9 +37,11 @@ pub struct SweepArgs {
     #[arg(long)]
     pub distributed: bool,
     /// With --distributed: where the processes of each point go. `auto` (default):
-    /// every process of a point on one cpu, points running at once on distinct cpus
-    /// (point slot i on the (i mod n)-th allowed cpu); `none`: left to the scheduler;
-    /// a cpu list (`0`, `0,1`, `0-1`): every process of every point confined to it.
+    /// the nodes of a point on one cpu, points running at once on distinct cpus (slot
+    /// i on the (i mod n)-th allowed cpu), coordinators and recorders on the cpus no
+    /// point's nodes use (or with their nodes if none is left); `none`: left to the
+    /// scheduler; a cpu list (`0`, `0,1`, `0-1`): every process of every point
+    /// confined to it. See docs/distributed.md, "CPU placement".
     #[arg(long, value_name = "LIST|auto|none")]
     pub cpus: Option<crate::placement::Cpus>,
     /// With --distributed: the folder for the points' recordings (default: next to
