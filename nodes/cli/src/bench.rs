@@ -777,12 +777,7 @@ fn median(v: &[f64]) -> f64 {
 fn parse_groups(v: &[String]) -> Result<Vec<Vec<String>>> {
     let mut out = Vec::new();
     for g in v {
-        let names: Vec<String> = g
-            .split(',')
-            .map(str::trim)
-            .filter(|s| !s.is_empty())
-            .map(str::to_owned)
-            .collect();
+        let names = zbus::split_nodes(g);
         if names.len() < 2 {
             bail!("--colocate {g}: name at least two nodes, comma-separated");
         }
@@ -792,14 +787,7 @@ fn parse_groups(v: &[String]) -> Result<Vec<Vec<String>>> {
 }
 
 fn count_processes(s: &Scenario, groups: &[Vec<String>]) -> usize {
-    let mut p: Vec<String> = s
-        .nodes
-        .iter()
-        .map(|n| process_label(groups, &n.config.name))
-        .collect();
-    p.sort();
-    p.dedup();
-    p.len()
+    zbus::processes_of(s, groups).len()
 }
 
 /// What the subscriptions before stage-keyed data keys delivered per step: every node

@@ -38,12 +38,7 @@ pub struct Launch {
 pub fn parse_colocate(s: &Scenario, v: &[String]) -> Result<Vec<Vec<String>>> {
     let mut out: Vec<Vec<String>> = Vec::new();
     for g in v {
-        let names: Vec<String> = g
-            .split(',')
-            .map(str::trim)
-            .filter(|x| !x.is_empty())
-            .map(str::to_owned)
-            .collect();
+        let names = zbus::split_nodes(g);
         if names.is_empty() {
             bail!("--colocate '{g}': name the nodes to run together, comma-separated");
         }

@@ -176,11 +176,7 @@ pub fn clock_main(disciplines: &[Discipline]) -> u8 {
                 join_timeout: Duration::from_secs_f64(cli.join_timeout_s),
                 hang_timeout: Duration::from_secs_f64(cli.hang_timeout_s),
                 recorder: !cli.no_recorder,
-                colocate: cli
-                    .colocate
-                    .iter()
-                    .map(|g| g.split(',').map(|n| n.trim().to_owned()).collect())
-                    .collect(),
+                colocate: cli.colocate.iter().map(|g| crate::split_nodes(g)).collect(),
             };
             let summary = run_coordinator(&s, &id, &cli.run.zenoh, &opts)?;
             print!("{}", summary.render());

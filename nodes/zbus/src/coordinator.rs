@@ -17,22 +17,33 @@ pub fn process_label(groups: &[Vec<String>], node: &str) -> String {
         .map_or_else(|| node.to_owned(), |g| g.join("+"))
 }
 
+/// A `--colocate` value (`a,b,c`) as node names, blanks dropped.
+pub fn split_nodes(group: &str) -> Vec<String> {
+    group
+        .split(',')
+        .map(str::trim)
+        .filter(|n| !n.is_empty())
+        .map(str::to_owned)
+        .collect()
+}
+
+/// The processes of a run with `groups` co-located, in scenario order, once each.
+pub fn processes_of(s: &Scenario, groups: &[Vec<String>]) -> Vec<String> {
+    let mut procs: Vec<String> = Vec::new();
+    for n in &s.nodes {
+        let p = process_label(groups, &n.config.name);
+        if !procs.contains(&p) {
+            procs.push(p);
+        }
+    }
+    procs
+}
+
 /// What the summary of a grouped run says about its processes: the wires that cross
 /// them and the critical path that remains.
 pub fn describe_processes(s: &Scenario, groups: &[Vec<String>]) -> String {
     let cp = s.critical_path(&|n| process_label(groups, n));
-    let mut procs: Vec<String> = s
-        .nodes
-        .iter()
-        .map(|n| process_label(groups, &n.config.name))
-        .collect();
-    procs.dedup();
-    let mut seen = Vec::new();
-    procs.retain(|p| {
-        let new = !seen.contains(p);
-        seen.push(p.clone());
-        new
-    });
+    let procs = processes_of(s, groups);
     let wires: Vec<String> = cp
         .crossing
         .iter()

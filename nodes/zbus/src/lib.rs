@@ -94,7 +94,8 @@ mod record;
 mod session;
 
 pub use coordinator::{
-    describe_processes, process_label, run_coordinator, CoordinatorOptions, NodeFigures, RunSummary,
+    describe_processes, process_label, processes_of, run_coordinator, split_nodes,
+    CoordinatorOptions, NodeFigures, RunSummary,
 };
 pub use node::{run_node, run_nodes, NodeOptions};
 pub use record::run_recorder;

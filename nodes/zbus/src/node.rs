@@ -439,7 +439,7 @@ impl Core {
         let Some(p) = m
             .pubs
             .get(o.port)
-            .and_then(|p| p.get(usize::from(o.stage) - 1))
+            .and_then(|p| p.get(usize::from(o.stage).checked_sub(1)?))
         else {
             bail!(
                 "{}: no publisher for output {} stage {}",
