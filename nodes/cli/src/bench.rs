@@ -185,9 +185,12 @@ struct Proc {
 }
 
 impl BenchArgs {
-    /// Whether this is the benchmark's pong process (which plays a node).
-    pub fn is_pong(&self) -> bool {
-        self.pong.is_some()
+    /// Whether this process plays a node on the wire: the pong, or a placement's
+    /// child, whose ping end must take the same path as a node's (zenoh on one thread)
+    /// for the round trip to be the wire's limit for a node; its coordinator sends only
+    /// control messages.
+    pub fn plays_a_node(&self) -> bool {
+        self.pong.is_some() || self.child.is_some()
     }
 }
 

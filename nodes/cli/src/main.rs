@@ -235,12 +235,12 @@ fn display(p: &Path) -> String {
 fn main() -> ExitCode {
     // Before any thread: this process (a coordinator in `bench`, a router) keeps
     // zenoh's own threads; the node processes it starts set their one-thread runtime
-    // themselves (zbus::configure_runtime), and so does the bench's pong, which plays a
-    // node. (A process that forwards must not run zenoh on one thread: see
+    // themselves (zbus::configure_runtime), and so do the bench's pong and placement
+    // children, whose ping plays a node. (A process that forwards must not run zenoh on one thread: see
     // zbus::configure_runtime.)
     let cli = Cli::parse();
     match &cli.command {
-        Cmd::Bench(b) if b.is_pong() => zbus::configure_runtime(),
+        Cmd::Bench(b) if b.plays_a_node() => zbus::configure_runtime(),
         _ => zbus::default_runtime(),
     }
     match run(cli) {
