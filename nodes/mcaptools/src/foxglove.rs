@@ -98,20 +98,15 @@ pub fn add_foxglove(rec: &Recording, out: &Path, opt: &FoxgloveOptions) -> Resul
         .create(std::io::BufWriter::new(file))
         .map_err(mc)?;
     // Schemas and channels of the source, in order.
-    let bytes = std::fs::read(&rec.path).map_err(|e| Error::Io {
+    let bytes = crate::read::read_file(&rec.path).map_err(|message| Error::Io {
         path: rec.path.clone(),
-        message: e.to_string(),
+        message,
     })?;
     let mut schema_data: BTreeMap<String, Vec<u8>> = BTreeMap::new();
-    if let Ok(reader) = mcap::read::ChunkFlattener::new_with_options(
-        &bytes,
-        mcap::read::Options::IgnoreEndMagic.into(),
-    ) {
-        for r in reader.map_while(Result::ok) {
-            if let mcap::records::Record::Schema { header, data } = r {
-                schema_data
-                    .entry(header.name)
-                    .or_insert_with(|| data.into_owned());
+    if let Ok(p) = crate::read::parse(&bytes) {
+        for i in p.items {
+            if let crate::read::Item::Schema(sc) = i {
+                schema_data.entry(sc.name).or_insert(sc.data);
             }
         }
     }

@@ -27,14 +27,11 @@ pub mod compare;
 pub mod export;
 pub mod foxglove;
 pub mod plot;
+pub mod read;
 
-use mcap::records::Record;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-
-/// The first 8 bytes of every MCAP file.
-const MAGIC: &[u8] = b"\x89MCAP0\r\n";
 
 /// Why a recording could not be read or used.
 #[derive(Debug, thiserror::Error)]
@@ -57,6 +54,15 @@ pub enum Error {
         topic: String,
         wanted: String,
         available: Vec<String>,
+    },
+    #[error("{path}: not an asesim recording: it has no 'asesim' metadata record{detail}")]
+    Foreign { path: PathBuf, detail: String },
+    #[error("{path}: message {index} of channel {topic}: {message}")]
+    BadMessage {
+        path: PathBuf,
+        topic: String,
+        index: usize,
+        message: String,
     },
     #[error("{0}")]
     Usage(String),
@@ -99,67 +105,62 @@ pub struct Recording {
     pub messages: Vec<Message>,
     /// Metadata records by name (`asesim`, `asesim.end`).
     pub metadata: BTreeMap<String, BTreeMap<String, String>>,
-    /// Why the file is incomplete, if it is (no summary and footer, or a record cut off).
+    /// Why the file is incomplete, if it is (cut off, or damaged), and how far it was read.
     pub truncated: Option<String>,
+    /// Where reading stopped, if it stopped before the end of a finalized file.
+    pub stop: Option<read::Stop>,
+    /// The attachments, in file order.
+    pub attachments: Vec<read::Attachment>,
 }
 
 impl Recording {
-    /// Reads `path` whole. A file cut short (a crashed run, a copy interrupted) is read
-    /// up to its last complete record, with [`Recording::truncated`] set; a file that
-    /// is not MCAP at all, or holds no complete record, is an error.
+    /// Reads `path` whole (through the bounded parser of [`read`]). A file cut short (a
+    /// crashed run, a copy interrupted) or damaged is read up to its last sound record,
+    /// with [`Recording::truncated`] set; a file that is not MCAP, holds no sound
+    /// record, is not an asesim recording or holds a message that is not its channel's
+    /// payload is an error.
     pub fn open(path: &Path) -> Result<Self, Error> {
-        let bytes = std::fs::read(path).map_err(|e| Error::Io {
+        let bytes = read::read_file(path).map_err(|message| Error::Io {
             path: path.to_owned(),
-            message: e.to_string(),
+            message,
         })?;
         Self::from_bytes(path, &bytes)
     }
 
     /// Reads a recording held in memory (`path` names it in messages).
     pub fn from_bytes(path: &Path, bytes: &[u8]) -> Result<Self, Error> {
-        if !bytes.starts_with(MAGIC) {
-            return Err(Error::NotMcap {
+        let parsed = read::parse(bytes).map_err(|e| match e {
+            read::ParseError::NotMcap => Error::NotMcap {
                 path: path.to_owned(),
-            });
-        }
+            },
+            read::ParseError::Empty => Error::Unreadable {
+                path: path.to_owned(),
+                message: "the file is empty (0 bytes)".into(),
+            },
+        })?;
+        Self::from_parsed(path, &parsed)
+    }
+
+    /// A recording from what [`read::parse`] read: checks that it is asesim's and that
+    /// every message is valid JSON of its channel's payload kind.
+    pub fn from_parsed(path: &Path, p: &read::Parsed) -> Result<Self, Error> {
         let mut rec = Recording {
             path: path.to_owned(),
             channels: Vec::new(),
             messages: Vec::new(),
-            metadata: BTreeMap::new(),
+            metadata: p.metadata(),
             truncated: None,
+            stop: p.stop.clone(),
+            attachments: Vec::new(),
         };
-        let ends_well = bytes.len() >= 2 * MAGIC.len() && bytes.ends_with(MAGIC);
-        // Read the data section only (it ends at the data-end record): the summary
-        // repeats what is in it, and a truncated file has none.
-        let options = mcap::read::Options::IgnoreEndMagic.into();
-        let reader = mcap::read::ChunkFlattener::new_with_options(bytes, options).map_err(|e| {
-            Error::Unreadable {
-                path: path.to_owned(),
-                message: e.to_string(),
-            }
-        })?;
         let mut schemas: BTreeMap<u16, (String, String)> = BTreeMap::new();
         let mut by_id: BTreeMap<u16, usize> = BTreeMap::new();
-        let mut records = 0usize;
-        let mut data_end = false;
-        for r in reader {
-            let r = match r {
-                Ok(r) => r,
-                Err(e) => {
-                    rec.truncated = Some(format!(
-                        "the file is truncated or damaged after {} messages: {e}",
-                        rec.messages.len()
-                    ));
-                    break;
+        for item in &p.items {
+            match item {
+                read::Item::Schema(s) => {
+                    schemas.insert(s.id, (s.name.clone(), s.encoding.clone()));
                 }
-            };
-            records += 1;
-            match r {
-                Record::Schema { header, .. } => {
-                    schemas.insert(header.id, (header.name, header.encoding));
-                }
-                Record::Channel(c) => {
+                read::Item::Channel(c) => {
                     if by_id.contains_key(&c.id) {
                         continue;
                     }
@@ -168,51 +169,103 @@ impl Recording {
                     by_id.insert(c.id, rec.channels.len());
                     rec.channels.push(Channel {
                         id: c.id,
-                        topic: c.topic,
+                        topic: c.topic.clone(),
                         schema_name,
                         schema_encoding,
-                        message_encoding: c.message_encoding,
-                        metadata: c.metadata,
+                        message_encoding: c.message_encoding.clone(),
+                        metadata: c.metadata.clone(),
                     });
                 }
-                Record::Message { header, data } => {
-                    if let Some(&channel) = by_id.get(&header.channel_id) {
+                read::Item::Message(m) => {
+                    // The parser checked that the channel came first.
+                    if let Some(&channel) = by_id.get(&m.channel_id) {
                         rec.messages.push(Message {
                             channel,
-                            sequence: header.sequence,
-                            log_time_ns: header.log_time,
-                            data: data.into_owned(),
+                            sequence: m.sequence,
+                            log_time_ns: m.log_time,
+                            data: m.data.clone(),
                         });
                     }
                 }
-                Record::Metadata(m) => {
-                    rec.metadata.insert(m.name, m.metadata);
-                }
-                Record::DataEnd(_) => data_end = true,
-                _ => {}
+                read::Item::Attachment(a) => rec.attachments.push(a.clone()),
+                read::Item::Metadata { .. } => {}
             }
         }
-        if records == 0 {
+        let at = |s: &read::Stop| match s.kind {
+            read::StopKind::Cut => {
+                format!("the file is truncated at offset {}: {}", s.offset, s.what)
+            }
+            read::StopKind::Damaged => {
+                format!("the file is damaged at offset {}: {}", s.offset, s.what)
+            }
+        };
+        if p.items.is_empty() {
             return Err(Error::Unreadable {
                 path: path.to_owned(),
-                message: rec
-                    .truncated
-                    .take()
-                    .unwrap_or_else(|| "the file is empty after its magic bytes".into()),
+                message: p
+                    .stop
+                    .as_ref()
+                    .map_or_else(|| "the file holds no record".into(), at),
             });
         }
-        if rec.truncated.is_none() && !(data_end && ends_well) {
+        if !rec.metadata.contains_key("asesim") {
+            return Err(Error::Foreign {
+                path: path.to_owned(),
+                detail: match &p.stop {
+                    Some(s) => format!(" (or {} before it)", at(s).replacen("the file is ", "it is ", 1)),
+                    None => String::new(),
+                },
+            });
+        }
+        rec.validate()?;
+        if let Some(s) = &p.stop {
             rec.truncated = Some(format!(
-                "the file is truncated: it ends after {} messages without {}",
+                "{}; read up to offset {}, {} messages{}",
+                at(s),
+                p.sound_end,
                 rec.messages.len(),
-                if data_end {
-                    "its summary and footer"
+                if p.data_end {
+                    ""
                 } else {
-                    "its data-end record, summary and footer"
+                    " (`asesim recover` writes an indexed copy of what is sound)"
                 }
             ));
         }
         Ok(rec)
+    }
+
+    /// Checks every message against its channel's payload kind (schema `asesim.KIND`;
+    /// other schemas, the derived Foxglove ones, are checked as JSON only).
+    fn validate(&self) -> Result<(), Error> {
+        let mut index = vec![0usize; self.channels.len()];
+        for m in &self.messages {
+            let c = &self.channels[m.channel];
+            let i = index[m.channel];
+            index[m.channel] += 1;
+            let bad = |message: String| Error::BadMessage {
+                path: self.path.clone(),
+                topic: c.topic.clone(),
+                index: i,
+                message,
+            };
+            match c.schema_name.strip_prefix("asesim.") {
+                Some(kind) => {
+                    let Some(kind) = msgs::PayloadKind::from_name(kind) else {
+                        return Err(bad(format!(
+                            "schema {} is no payload kind of this asesim",
+                            c.schema_name
+                        )));
+                    };
+                    msgs::Payload::from_json(kind, &m.data)
+                        .map_err(|e| bad(format!("not a valid {}: {e}", kind.name())))?;
+                }
+                None => {
+                    serde_json::from_slice::<serde::de::IgnoredAny>(&m.data)
+                        .map_err(|e| bad(format!("not valid JSON: {e}")))?;
+                }
+            }
+        }
+        Ok(())
     }
 
     /// The index of the channel named `name` (`/node/port`, the leading slash optional).

@@ -163,6 +163,12 @@ fn synthetic(msgs: &[(&str, &str)]) -> Vec<u8> {
     {
         let mut w = mcap::Writer::new(&mut buf).unwrap();
         let sid = w.add_schema("test", "jsonschema", b"{}").unwrap();
+        // An asesim recording has its metadata: the readers refuse a file without.
+        w.write_metadata(&mcap::records::Metadata {
+            name: "asesim".into(),
+            metadata: BTreeMap::new(),
+        })
+        .unwrap();
         let mut ids = BTreeMap::new();
         for (topic, json) in msgs {
             let id = *ids
@@ -309,7 +315,7 @@ fn a_file_that_is_not_mcap_is_named_as_such() {
     let e = Recording::open(&dir.join("missing.mcap")).unwrap_err();
     assert!(e.to_string().contains("missing.mcap"), "{e}");
     // Only the magic: nothing to read.
-    std::fs::write(&p, MAGIC).unwrap();
+    std::fs::write(&p, read::MAGIC).unwrap();
     assert!(matches!(
         Recording::open(&p).unwrap_err(),
         Error::Unreadable { .. }
@@ -333,7 +339,7 @@ fn a_truncated_file_is_read_up_to_the_cut_and_says_so() {
     std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
     let part = Recording::open(&cut).unwrap();
     let why = part.truncated.clone().expect("truncation reported");
-    assert!(why.contains("truncated"), "{why}");
+    assert!(why.contains("the file is truncated at offset"), "{why}");
     // What is there is read: some but not all messages, each equal to the original.
     let n = part.messages.len();
     assert!(n > 0 && n < whole.messages.len(), "{n}");

@@ -76,6 +76,29 @@ struct Channel {
     id: u16,
     topic: String,
     sequence: u32,
+    /// The payload kind of the output: a message of another kind is refused.
+    kind: msgs::PayloadKind,
+}
+
+/// The recorder closes its MCAP chunk and hands it to the OS after every this much
+/// simulated time (at least every step), so a recorder killed by SIGKILL loses at most
+/// this much of the run: the chunks before are whole on disk (`asesim recover`).
+/// Closing on simulated time, not wall time, keeps the file's bytes the same on every
+/// run of one configuration.
+pub const CRASH_LOSS_S: f64 = 0.25;
+
+/// At most this many (step, stage) slots wait for their missing channels; a sender
+/// further ahead than that is refused (lockstep keeps every node within a step or two).
+pub const MAX_PENDING_SLOTS: usize = 4096;
+
+/// The number of steps of one chunk: [`CRASH_LOSS_S`] of simulated time, at least 1.
+pub fn chunk_steps(dt_s: f64) -> u64 {
+    let n = (CRASH_LOSS_S / dt_s).floor();
+    if n.is_finite() && n >= 1.0 {
+        n as u64
+    } else {
+        1
+    }
 }
 
 /// An MCAP file being written.
@@ -98,6 +121,8 @@ pub struct Recorder {
     /// `[run.stop_on_divergence]`, and its verdict once reached.
     watch: Option<divergence::Watcher>,
     diverged: Option<divergence::Verdict>,
+    /// The last (step, stage) written: an older one arriving is refused.
+    written: Option<(u64, u8)>,
 }
 
 /// The derived Foxglove channels: the deriver and (channel id, sequence) of each.
@@ -235,6 +260,7 @@ impl Recorder {
                     id,
                     topic: t,
                     sequence: 0,
+                    kind: o.kind,
                 });
             }
         }
@@ -357,9 +383,13 @@ impl Recorder {
                 )
             }
         };
+        // The opening records on disk at once: a recorder killed before its first
+        // chunk closes still leaves a file that says what run it was.
+        w.flush().map_err(mc)?;
         Ok(Self {
             watch,
             diverged: None,
+            written: None,
             path: path.to_owned(),
             writer: Some(w),
             channels,
@@ -434,16 +464,46 @@ impl Recorder {
         let Some(ch) = self.channels.get(channel) else {
             return Ok(());
         };
-        let json = payload.to_json().map_err(|e| RecordError::Payload {
+        // Nothing that fails these checks reaches the file: the run is aborted and the
+        // recording ends at its last complete step.
+        let refuse = |message: String| RecordError::Payload {
             topic: ch.topic.clone(),
             step,
-            message: e.to_string(),
-        })?;
+            message,
+        };
+        if payload.kind() != ch.kind {
+            return Err(refuse(format!(
+                "a {} payload on a channel of {}",
+                payload.kind().name(),
+                ch.kind.name()
+            )));
+        }
+        if step > self.last_step || !(1..=4).contains(&stage) {
+            return Err(refuse(format!(
+                "stage {stage} of step {step} is outside the run (steps 0..={}, stages 1..=4)",
+                self.last_step
+            )));
+        }
+        if self.written.is_some_and(|w| (step, stage) <= w) {
+            return Err(refuse(format!(
+                "stage {stage} of step {step} arrived after it was recorded"
+            )));
+        }
+        if !self.pending.contains_key(&(step, stage)) && self.pending.len() >= MAX_PENDING_SLOTS
+        {
+            return Err(refuse(format!(
+                "more than {MAX_PENDING_SLOTS} steps and stages wait for messages: a sender is far ahead of the others"
+            )));
+        }
+        let json = payload.to_json().map_err(|e| refuse(e.to_string()))?;
         let n = self.channels.len();
         let slot = self
             .pending
             .entry((step, stage))
             .or_insert_with(|| vec![None; n]);
+        if slot[channel].is_some() {
+            return Err(refuse(format!("a second message for stage {stage}")));
+        }
         slot[channel] = Some(json);
         self.flush_complete()
     }
@@ -459,8 +519,12 @@ impl Recorder {
                 _ => None,
             };
             self.write_slot(step, stage, slot)?;
+            self.written = Some((step, stage));
             if stage == 1 {
                 self.complete_steps = self.complete_steps.max(step + 1);
+                if (step + 1) % chunk_steps(self.dt_s) == 0 {
+                    self.sync()?;
+                }
             }
             if let (Some(w), Some(data)) = (self.watch.as_mut(), watched) {
                 let verdict = w.push(step, &data).map_err(|message| RecordError::Config {
@@ -520,19 +584,29 @@ impl Recorder {
         Ok(())
     }
 
-    /// Writes what is pending (incomplete stages too, in order, when the run was cut
-    /// short), the `asesim.end` metadata, the summary and the index, and closes the
-    /// file. Safe to call more than once.
+    /// Closes the current chunk and hands the file to the OS (see [`CRASH_LOSS_S`]).
+    fn sync(&mut self) -> Result<(), RecordError> {
+        let Some(w) = self.writer.as_mut() else {
+            return Ok(());
+        };
+        w.flush().map_err(|e| RecordError::Mcap {
+            path: self.path.clone(),
+            message: e.to_string(),
+        })
+    }
+
+    /// Drops what is pending (steps or stages not every channel reached: the file ends
+    /// at its last complete one), writes the `asesim.end` metadata, the summary and the
+    /// index, and closes the file. Safe to call more than once.
     pub fn finish(&mut self, ending: Ending) -> Result<(), RecordError> {
         // A run found diverging ends diverged, however its processes then stopped.
         let ending = match &self.diverged {
             Some(v) => Ending::Diverged(v.text.clone()),
             None => ending,
         };
-        let pending = std::mem::take(&mut self.pending);
-        for ((step, stage), slot) in pending {
-            self.write_slot(step, stage, slot)?;
-        }
+        // What is pending is incomplete (a complete slot is written at once): the file
+        // ends at its last complete step, never with part of one.
+        self.pending.clear();
         let complete_steps = self.complete_steps;
         let messages = self.messages;
         let Some(mut w) = self.writer.take() else {

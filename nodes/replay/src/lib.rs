@@ -74,6 +74,15 @@ impl Replay {
         let path = dir.join(&p.file);
         let rec = mcaptools::Recording::open(&path)
             .map_err(|e| ModuleError::new(format!("params.file: {e}")))?;
+        // A replay must be the same on every run: a file that is cut or damaged (or
+        // still being written) is refused, not replayed as far as it goes.
+        if let Some(t) = &rec.truncated {
+            return Err(ModuleError::new(format!(
+                "params.file: {}: {t}; a replay needs a whole recording: `asesim recover {}` writes one of its sound part",
+                path.display(),
+                path.display()
+            )));
+        }
         let stages = rec
             .metadata
             .get("asesim")

@@ -7,7 +7,6 @@
 //! its last complete record, so a run in progress can be assessed.
 
 use crate::StabilityError;
-use mcap::records::Record;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -73,58 +72,47 @@ impl Series {
     }
 }
 
-/// Reads the numeric channels of the recording at `path`.
+/// Reads the numeric channels of the recording at `path` (through mcaptools' bounded
+/// reader: sizes checked, CRCs verified, every message checked against its payload kind).
 pub fn read(path: &Path) -> Result<Series, StabilityError> {
-    let bytes = std::fs::read(path).map_err(|e| StabilityError::Recording {
-        path: path.to_owned(),
-        message: format!("cannot read: {e}"),
-    })?;
-    from_bytes(path, &bytes)
+    let rec = mcaptools::Recording::open(path).map_err(|e| recording_error(path, &e))?;
+    from_recording(&rec)
 }
 
 /// Reads numeric channels from a recording held in memory.
 pub fn from_bytes(path: &Path, bytes: &[u8]) -> Result<Series, StabilityError> {
+    let rec =
+        mcaptools::Recording::from_bytes(path, bytes).map_err(|e| recording_error(path, &e))?;
+    from_recording(&rec)
+}
+
+fn recording_error(path: &Path, e: &mcaptools::Error) -> StabilityError {
+    // mcaptools' errors start with the path already.
+    let text = e.to_string();
+    let prefix = format!("{}: ", path.display());
+    StabilityError::Recording {
+        path: path.to_owned(),
+        message: text.strip_prefix(&prefix).unwrap_or(&text).to_owned(),
+    }
+}
+
+/// Numeric channels of a recording already read.
+pub fn from_recording(rec: &mcaptools::Recording) -> Result<Series, StabilityError> {
+    let path = rec.path.as_path();
     let bad = |message: String| StabilityError::Recording {
         path: path.to_owned(),
         message,
     };
-    let options = mcap::read::Options::IgnoreEndMagic.into();
-    let reader = mcap::read::ChunkFlattener::new_with_options(bytes, options)
-        .map_err(|e| bad(format!("not an MCAP file: {e}")))?;
-    let mut topics: BTreeMap<u16, String> = BTreeMap::new();
-    let mut meta: BTreeMap<String, String> = BTreeMap::new();
+    let meta: BTreeMap<String, String> = rec.metadata.get("asesim").cloned().unwrap_or_default();
     let mut msgs: BTreeMap<String, BTreeMap<u64, Vec<u8>>> = BTreeMap::new();
-    let mut truncated = None;
-    let mut data_end = false;
-    for r in reader {
-        let r = match r {
-            Ok(r) => r,
-            Err(e) => {
-                truncated = Some(format!("the file ends early ({e})"));
-                break;
-            }
-        };
-        match r {
-            Record::Channel(c) => {
-                topics.insert(c.id, c.topic);
-            }
-            Record::Metadata(m) if m.name == "asesim" => meta = m.metadata,
-            Record::Message { header, data } => {
-                if let Some(t) = topics.get(&header.channel_id) {
-                    // The last message at a time wins: stage 1 of step k comes after
-                    // stage 4 of step k - 1, which has the same time.
-                    msgs.entry(t.clone())
-                        .or_default()
-                        .insert(header.log_time, data.into_owned());
-                }
-            }
-            Record::DataEnd(_) => data_end = true,
-            _ => {}
-        }
+    for m in &rec.messages {
+        // The last message at a time wins: stage 1 of step k comes after stage 4 of
+        // step k - 1, which has the same time.
+        msgs.entry(rec.channels[m.channel].topic.clone())
+            .or_default()
+            .insert(m.log_time_ns, m.data.clone());
     }
-    if truncated.is_none() && !data_end {
-        truncated = Some("the file has no data-end record (a run in progress?)".into());
-    }
+    let truncated = rec.truncated.clone();
     let num = |k: &str| meta.get(k).and_then(|v| v.parse::<f64>().ok());
     let (t0_s, dt_s) = match (num("t0_s"), num("dt_s")) {
         (Some(t0), Some(dt)) if dt > 0.0 => (t0, dt),
