@@ -87,9 +87,72 @@ const CLOCK: &str = "clock";
 const RECORDER: &str = "recorder";
 
 impl Deployment {
+/// The largest timeout a deployment may give, s (a week: beyond it is a typo).
+pub const MAX_TIMEOUT_S: f64 = 604_800.0;
+/// The largest pace, in multiples of real time.
+pub const MAX_REALTIME: f64 = 1e6;
+
+/// Checks a zenoh endpoint as zenoh reads it (`proto/address`), and for the IP
+/// protocols that the address is `host:port` with a port that exists (0, any port,
+/// only where one listens) and that a numeric host is a real address.
+pub fn check_endpoint(e: &str, listening: bool) -> Result<(), String> {
+    let ep: zenoh::config::EndPoint = e.parse().map_err(|x| format!("not a zenoh endpoint: {x}"))?;
+    let proto = ep.protocol().as_str().to_owned();
+    let addr = ep.address().as_str().to_owned();
+    match proto.as_str() {
+        "tcp" | "udp" | "tls" | "quic" | "ws" => {
+            let Some((host, port)) = addr.rsplit_once(':') else {
+                return Err("expected host:port after the protocol".into());
+            };
+            let port: u32 = port
+                .parse()
+                .map_err(|_| format!("port '{port}' is not a number"))?;
+            if port > 65535 || (port == 0 && !listening) {
+                return Err(format!(
+                    "port {port} does not exist (1..65535{})",
+                    if listening { ", or 0 for any" } else { "" }
+                ));
+            }
+            if let Some(v6) = host.strip_prefix('[').and_then(|h| h.strip_suffix(']')) {
+                v6.parse::<std::net::Ipv6Addr>()
+                    .map_err(|_| format!("'{host}' is not an IPv6 address"))?;
+            } else if host.chars().all(|c| c.is_ascii_digit() || c == '.') {
+                host.parse::<std::net::Ipv4Addr>()
+                    .map_err(|_| format!("'{host}' is not an IPv4 address"))?;
+            } else if host.is_empty()
+                || !host
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '.' || c == '-')
+            {
+                return Err(format!("'{host}' is not a host name"));
+            }
+            Ok(())
+        }
+        "unixsock-stream" | "unixpipe" | "vsock" | "serial" => {
+            if addr.is_empty() {
+                Err("no address after the protocol".into())
+            } else {
+                Ok(())
+            }
+        }
+        p => Err(format!(
+            "unknown protocol '{p}' (tcp, udp, tls, quic, ws, unixsock-stream)"
+        )),
+    }
+}
+
     /// Loads and checks `path` against its scenario.
     pub fn load(path: &Path) -> Result<(Self, lockstep::Scenario)> {
         let text = std::fs::read_to_string(path)
+/// Whether `path` is a deployment file (it has `[[host]]` tables) rather than a
+/// scenario; an unreadable or malformed file is left to the scenario loader to name.
+pub fn is_deployment(path: &Path) -> bool {
+    std::fs::read_to_string(path)
+        .ok()
+        .and_then(|t| t.parse::<toml::Table>().ok())
+        .is_some_and(|t| t.contains_key("host"))
+}
+
             .with_context(|| format!("cannot read {}", path.display()))?;
         let mut d: Deployment =
             toml::from_str(&text).map_err(|e| anyhow!("{}: {e}", path.display()))?;
@@ -114,6 +177,46 @@ impl Deployment {
             if !matches!(h.mode.as_str(), "peer" | "client") {
                 bail!(
                     "{f}: host[{i}] ('{}').mode: expected \"peer\" or \"client\", got \"{}\"",
+        // Every value handed on to the processes is checked here, so that a bad one
+        // stops every host before anything starts (not one host failing while the
+        // others wait).
+        if let Some(x) = d.realtime {
+            if !(x.is_finite() && x > 0.0 && x <= MAX_REALTIME) {
+                bail!("{f}: realtime: must be a positive multiple of real time up to {MAX_REALTIME}, got {x}");
+            }
+        }
+        for (name, v) in [
+            ("join_timeout_s", d.join_timeout_s),
+            ("hang_timeout_s", d.hang_timeout_s),
+        ] {
+            if let Some(v) = v {
+                if !(v.is_finite() && v > 0.0 && v <= MAX_TIMEOUT_S) {
+                    bail!("{f}: {name}: must be a positive number of seconds up to {MAX_TIMEOUT_S}, got {v}");
+                }
+            }
+        }
+        for (i, h) in d.hosts.iter().enumerate() {
+            for (field, list, listening) in [
+                ("connect", &h.connect, false),
+                ("listen", &h.listen, true),
+                ("router", &h.router, true),
+            ] {
+                for (k, e) in list.iter().enumerate() {
+                    check_endpoint(e, listening).map_err(|m| {
+                        anyhow!("{f}: host[{i}] ('{}').{field}[{k}]: '{e}': {m}", h.name)
+                    })?;
+                }
+            }
+            if let Some(z) = &h.zenoh_config {
+                zenoh::Config::from_file(z).map_err(|e| {
+                    anyhow!(
+                        "{f}: host[{i}] ('{}').zenoh_config: {}: {e}",
+                        h.name,
+                        z.display()
+                    )
+                })?;
+            }
+        }
                     h.name,
                     h.mode
                 );

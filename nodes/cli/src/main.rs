@@ -98,7 +98,8 @@ enum Cmd {
         colocate: Vec<String>,
     },
     /// Load and check scenario files (every module built, wiring and feedthrough
-    /// graph checked) without running them.
+    /// graph checked) without running them; a deployment file (one with [[host]]) is
+    /// checked as `asesim deploy --check` does, its scenario with it.
     Check {
         #[arg(required = true)]
         scenarios: Vec<PathBuf>,
@@ -159,8 +160,11 @@ fn run(cli: Cli) -> Result<()> {
             colocate,
         } => {
             if let Some(x) = realtime {
-                if !(x.is_finite() && x > 0.0) {
-                    bail!("--realtime must be a positive multiple of real time, got {x}");
+                if !(x.is_finite() && x > 0.0 && x <= deploy::MAX_REALTIME) {
+                    bail!(
+                        "--realtime must be a positive multiple of real time up to {}, got {x}",
+                        deploy::MAX_REALTIME
+                    );
                 }
                 if in_process {
                     bail!(
@@ -188,6 +192,15 @@ fn run(cli: Cli) -> Result<()> {
                 plan: p.plan(0),
                 placement: p.describe(),
                 colocate: launch::parse_colocate(&s, &colocate)?,
+            if !(hang_timeout_s.is_finite()
+                && hang_timeout_s > 0.0
+                && hang_timeout_s <= deploy::MAX_TIMEOUT_S)
+            {
+                bail!(
+                    "--hang-timeout-s must be a positive number of seconds up to {}, got {hang_timeout_s}",
+                    deploy::MAX_TIMEOUT_S
+                );
+            }
             };
             let o = if in_process {
                 launch::in_process(&l)?
@@ -219,6 +232,16 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Foxglove(a) => viz::foxglove(&a),
         Cmd::Trim(a) => trim::run(&a),
         Cmd::Modes(a) => modes::run(&a),
+                if deploy::is_deployment(p) {
+                    let (d, _) = deploy::Deployment::load(p)?;
+                    println!(
+                        "{}: ok (a deployment of {} on {} hosts)",
+                        p.display(),
+                        d.scenario.display(),
+                        d.hosts.len()
+                    );
+                    continue;
+                }
         Cmd::Router(a) => router::run(&a),
         Cmd::Deploy(a) => deploy::run(&a),
         Cmd::Fcs(a) => fcs::run(&a),

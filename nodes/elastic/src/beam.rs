@@ -148,6 +148,13 @@ pub struct BeamSensor {
     pub z_m: f64,
 }
 
+/// The most finite elements a beam may have (all segments together).
+pub const MAX_ELEMENTS: usize = 500;
+/// The most modes a beam file may ask for (per set).
+pub const MAX_MODES: usize = 200;
+/// The most aerodynamic strips a beam may carry.
+pub const MAX_STRIPS: usize = 1000;
+
 const NDOF: usize = 5;
 const UX: usize = 0;
 const UZ: usize = 1;
@@ -214,8 +221,32 @@ impl BeamModel {
         if self.segments.is_empty() {
             return err("segment".into(), "the beam has no [[segment]]".into());
         }
-        if self.modes == 0 {
-            return err("modes".into(), "must be at least 1".into());
+        if self.modes == 0 || self.modes > MAX_MODES {
+            return err(
+                "modes".into(),
+                format!("must be in 1..={MAX_MODES}, got {}", self.modes),
+            );
+        }
+        // The eigenproblem is dense in 5 dofs per node: bound the size before any
+        // matrix is allocated (500 elements: 2505 dofs, 50 MB per matrix).
+        let total = self
+            .segments
+            .iter()
+            .fold(0usize, |a, s| a.saturating_add(s.elements));
+        if total > MAX_ELEMENTS {
+            let (i, s) = self
+                .segments
+                .iter()
+                .enumerate()
+                .max_by_key(|(_, s)| s.elements)
+                .unwrap_or((0, &self.segments[0]));
+            return err(
+                format!("segment[{i}].elements"),
+                format!(
+                    "{} elements ({total} in all segments) is more than the limit of {MAX_ELEMENTS} elements per beam",
+                    s.elements
+                ),
+            );
         }
         if !(self.damping_ratio.is_finite() && (0.0..1.0).contains(&self.damping_ratio)) {
             return err(
@@ -303,8 +334,11 @@ impl BeamModel {
             }
         }
         if let Some(s) = &self.strips {
-            if s.count == 0 {
-                return err("strips.count".into(), "must be at least 1".into());
+            if s.count == 0 || s.count > MAX_STRIPS {
+                return err(
+                    "strips.count".into(),
+                    format!("must be in 1..={MAX_STRIPS}, got {}", s.count),
+                );
             }
             let (a, b) = self.strip_range();
             if !(a < b && a >= y[0] - 1e-12 && b <= y[y.len() - 1] + 1e-12) {

@@ -211,6 +211,11 @@ fn read_file(path: &Path) -> Result<RawFile, FcsError> {
             .unwrap_or_default();
         FcsError::new(path, "", at, e.message().to_owned())
     })
+    .and_then(|raw| {
+        lockstep::scenario::finite_numbers(path, &text)
+            .map_err(|e| FcsError::new(path, "", e.field, e.message))?;
+        Ok(raw)
+    })
 }
 
 impl Loader {
@@ -263,7 +268,7 @@ impl Loader {
                     ),
                 ));
             }
-            let inputs = s
+            let inputs: Vec<(String, Option<String>)> = s
                 .inputs
                 .into_iter()
                 .map(|p| match p {
@@ -271,6 +276,11 @@ impl Loader {
                     RawPort::Full(f) => (f.name, f.unit),
                 })
                 .collect();
+            for (k, (_, u)) in inputs.iter().enumerate() {
+                if let Some(u) = u {
+                    check_unit(path, "", &format!("subsystem.{name}.inputs[{k}].unit"), u)?;
+                }
+            }
             self.subs.insert(
                 name,
                 SubDef {
@@ -284,6 +294,35 @@ impl Loader {
             );
         }
         Ok(())
+    }
+}
+
+/// The most samples a buffer delay may hold.
+pub const MAX_DELAY_SAMPLES: usize = 1_000_000;
+/// The highest degree of a transfer function's polynomials.
+pub const MAX_TF_ORDER: usize = 32;
+
+/// The units a diagram may state (`unit`, `units`, subsystem input units): those of
+/// the message fields' suffixes, degrees, and "1" for a pure number.
+pub const UNITS: &[&str] = &[
+    "1", "rad", "rad/s", "rad/s^2", "deg", "deg/s", "deg/s^2", "m", "m/s", "m/s^2", "Pa",
+    "g", "N", "s",
+];
+
+/// Checks a stated unit against [`UNITS`].
+pub fn check_unit(file: &Path, block: &str, field: &str, unit: &str) -> Result<(), FcsError> {
+    if UNITS.contains(&unit) {
+        Ok(())
+    } else {
+        Err(FcsError::new(
+            file,
+            block,
+            field,
+            format!(
+                "unknown unit '{unit}' (accepted units: {})",
+                UNITS.join(", ")
+            ),
+        ))
     }
 }
 
@@ -496,6 +535,22 @@ fn tf_block(
     }
     if den.iter().all(|&v| v == 0.0) || den.iter().any(|v| !v.is_finite()) {
         return Err(f.err("den", "must be a non-zero array of finite numbers"));
+    }
+    // A leading zero is a typo for a polynomial of lower degree (den = [0, 1] would
+    // realize as a gain, not 1/s): written out, it is refused.
+    if den[0] == 0.0 {
+        return Err(f.err(
+            "den",
+            format!("the leading coefficient (of s^{}) is 0: write the denominator from its first non-zero coefficient", den.len() - 1),
+        ));
+    }
+    for (name, p) in [("num", &num), ("den", &den)] {
+        if p.len() > MAX_TF_ORDER + 1 {
+            return Err(f.err(
+                name,
+                format!("{} coefficients: the limit is a polynomial of degree {MAX_TF_ORDER}", p.len()),
+            ));
+        }
     }
     let (n, d) = (linear::trim(&num), linear::trim(&den));
     if n.len() > d.len() {
@@ -739,6 +794,12 @@ fn primitive(
                 "buffer" => {
                     let period_s = f.positive("sample_period_s")?;
                     let n = (delay / period_s).round();
+                    if n > MAX_DELAY_SAMPLES as f64 {
+                        return Err(f.err(
+                            "delay_s",
+                            format!("a buffer of {n} samples ({delay} s / {period_s} s) is more than the limit of {MAX_DELAY_SAMPLES}"),
+                        ));
+                    }
                     if n < 1.0 || (n * period_s - delay).abs() > 1e-9 * delay {
                         return Err(f.err(
                             "delay_s",
@@ -1175,6 +1236,9 @@ impl Flattener<'_> {
                 f.used.insert("name");
                 f.used.insert("type");
                 let unit = f.string_opt("unit")?;
+                if let Some(u) = &unit {
+                    check_unit(&file, &bpath, "unit", u)?;
+                }
                 let (kind, refs, by_unit) = primitive(&ty, &mut f)?;
                 f.finish(&ty)?;
                 let field_of = |i: usize| match t.get("inputs") {
@@ -1401,6 +1465,9 @@ pub(crate) fn load(path: &Path, set: &Scope) -> Result<Flat, FcsError> {
                 .get(sig)
                 .cloned()
                 .or_else(|| unit_from_field(field));
+            if let Some(u) = inp.units.get(sig) {
+                check_unit(path, "", &format!("input[{i}].units.{sig}"), u)?;
+            }
             let id = fl.new_signal(sig.clone(), Def::Input(input_signals.len()));
             input_signals.push((sig.clone(), unit));
             bound.insert(sig.clone(), id);

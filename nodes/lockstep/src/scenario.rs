@@ -73,16 +73,71 @@ pub fn parse_toml<T: serde::de::DeserializeOwned>(
     path: &Path,
     text: &str,
 ) -> Result<T, ConfigError> {
-    toml::from_str(text).map_err(|e| {
-        let at = e
-            .span()
-            .map(|s| {
-                let line = text[..s.start.min(text.len())].matches('\n').count() + 1;
-                format!("line {line}")
-            })
-            .unwrap_or_default();
-        ConfigError::new(path, at, e.message().to_owned())
-    })
+    let value: T = serde_path_to_error::deserialize(toml::Deserializer::new(text)).map_err(
+        |e: serde_path_to_error::Error<toml::de::Error>| {
+            let field = e.path().to_string();
+            let e = e.into_inner();
+            let mut at = e
+                .span()
+                .map(|s| {
+                    let line = text[..s.start.min(text.len())].matches('\n').count() + 1;
+                    format!("line {line}")
+                })
+                .unwrap_or_default();
+            // The field as well as the line: a wrong unit or variant names its key.
+            if !(field.is_empty() || field == ".") {
+                at = if at.is_empty() {
+                    field
+                } else {
+                    format!("{at}: {field}")
+                };
+            }
+            ConfigError::new(path, at, e.message().to_owned())
+        },
+    )?;
+    finite_numbers(path, text)?;
+    Ok(value)
+}
+
+/// Refuses NaN and infinities anywhere in a TOML file (TOML spells them `nan`, `inf`):
+/// no quantity of a configuration or data file is meant to be one, and a non-finite
+/// number found here names its file and field instead of surfacing later as a
+/// non-finite state with neither.
+pub fn finite_numbers(path: &Path, text: &str) -> Result<(), ConfigError> {
+    fn walk(v: &toml::Value, at: &mut String) -> Option<(String, f64)> {
+        match v {
+            toml::Value::Float(x) if !x.is_finite() => Some((at.clone(), *x)),
+            toml::Value::Array(a) => a.iter().enumerate().find_map(|(i, x)| {
+                let n = at.len();
+                at.push_str(&format!("[{i}]"));
+                let r = walk(x, at);
+                at.truncate(n);
+                r
+            }),
+            toml::Value::Table(t) => t.iter().find_map(|(k, x)| {
+                let n = at.len();
+                if !at.is_empty() {
+                    at.push('.');
+                }
+                at.push_str(k);
+                let r = walk(x, at);
+                at.truncate(n);
+                r
+            }),
+            _ => None,
+        }
+    }
+    let Ok(t) = text.parse::<toml::Table>() else {
+        return Ok(());
+    };
+    match walk(&toml::Value::Table(t), &mut String::new()) {
+        Some((field, x)) => Err(ConfigError::new(
+            path,
+            field,
+            format!("{x} is not a finite number (every number of a configuration file must be)"),
+        )),
+        None => Ok(()),
+    }
 }
 
 /// Deserializes a module's `[node.params]` table, naming the node on error.
@@ -517,6 +572,9 @@ fn steps(run: &RunConfig) -> Result<u64, String> {
     if (back - (run.t_end_s - run.t0_s)).abs() > 1e-9 * (run.t_end_s - run.t0_s).abs().max(1.0) {
         return Err(format!(
             "t_end_s - t0_s = {} s is not a whole number of steps of dt_s = {} s",
+/// The latest simulation time a run may reach, s (2^21 s): see `steps`.
+pub const MAX_TIME_S: f64 = 2_097_152.0;
+
             run.t_end_s - run.t0_s,
             run.dt_s
         ));
@@ -535,6 +593,27 @@ fn steps(run: &RunConfig) -> Result<u64, String> {
 /// edge between processes is one one-way network hop.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct CriticalPath {
+    // The recorder's log time is the simulation time in whole ns (u64, from 0): t0 must
+    // not be negative, and up to 2^21 s (24 days) an f64 time resolves better than
+    // half a ns and t * 1e9 is an exact integer, so every step's log time is exact.
+    if run.t0_s < 0.0 {
+        return Err(format!(
+            "t0_s = {} s: the log clock starts at 0, t0_s must be >= 0",
+            run.t0_s
+        ));
+    }
+    if run.t_end_s > MAX_TIME_S {
+        return Err(format!(
+            "t_end_s = {} s (t0_s = {} s) is beyond the log clock's exact range: t0_s and t_end_s must be <= {MAX_TIME_S} s (2^21 s, 24 days)",
+            run.t_end_s, run.t0_s
+        ));
+    }
+    if run.dt_s < 1e-9 {
+        return Err(format!(
+            "dt_s = {} s is below the log clock's resolution of 1 ns",
+            run.dt_s
+        ));
+    }
     /// The longest chain of one-way network hops in one RK4 stage.
     pub hops_per_stage: usize,
     /// That chain, as `node/port` outputs and the reader at its end.

@@ -195,6 +195,10 @@ struct StripInput {
     flap_alpha_rad: f64,
 }
 
+/// How far beyond the outermost strip a tip store may lie, as a fraction of the
+/// strips' outer edge |y|.
+pub const STORE_BEYOND_TIP: f64 = 0.1;
+
 /// The `wing` module.
 #[derive(Debug, Clone)]
 pub struct Wing {
@@ -351,6 +355,24 @@ impl Wing {
                     })
                     .map(|(i, _)| i);
                 if let Some(i) = nearest {
+                    // A tip store sits on the wing or just outboard of its tip (on a
+                    // launcher: 0.216 m beyond the F-16's last strip, 5 % of its
+                    // semi-span); farther out is a mistake, not a store at the tip.
+                    let (inner, outer) = strips
+                        .iter()
+                        .filter(|s| s.span_station_m * side > 0.0)
+                        .fold((f64::INFINITY, 0.0f64), |(a, b), s| {
+                            let y = s.span_station_m.abs();
+                            (a.min(y - 0.5 * s.width_m), b.max(y + 0.5 * s.width_m))
+                        });
+                    let y = st.y_m.abs();
+                    if y < inner * (1.0 - 1e-9) || y > outer * (1.0 + STORE_BEYOND_TIP) {
+                        return Err(ModuleError::new(format!(
+                            "params.tip_store.y_m: {} m is outside the span: the strips cover |y| = {inner} .. {outer} m, and a tip store may lie at most {} % of that beyond the tip",
+                            st.y_m,
+                            STORE_BEYOND_TIP * 100.0
+                        )));
+                    }
                     out[i].store = true;
                 }
             }

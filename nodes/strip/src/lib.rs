@@ -162,6 +162,9 @@ pub struct StripGeometry {
     pub width_m: f64,
 }
 
+/// The most strips a strip module may have.
+pub const MAX_STRIPS: usize = 1000;
+
 /// `count` strips of equal width over `span_m` from `root_y_m`.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -340,8 +343,11 @@ impl StripAero {
             (None, None) => p.strip.clone(),
             (Some(u), _) => {
                 positive("uniform.span_m", u.span_m)?;
-                if u.count == 0 {
-                    return Err(ModuleError::new("params.uniform.count must be at least 1"));
+                if u.count == 0 || u.count > MAX_STRIPS {
+                    return Err(ModuleError::new(format!(
+                        "params.uniform.count must be in 1..={MAX_STRIPS}, got {}",
+                        u.count
+                    )));
                 }
                 let w = u.span_m / u.count as f64;
                 (0..u.count)
