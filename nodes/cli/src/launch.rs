@@ -313,25 +313,40 @@ pub fn in_process(l: &Launch) -> Result<Outcome> {
     let fox = recorder::foxglove::FoxgloveOptions::default();
     let mut rec = Recorder::create_with_foxglove(&l.out, &s, &meta, l.foxglove.then_some(&fox))?;
     let progress = zbus::progress::RunProgress::new(s.last_step, s.run().dt_s);
-    // Run in chunks so the bar moves; the result is the same as one call.
-    let chunk = (s.last_step / 200).max(1);
-    let r = InProcess::new(&s).and_then(|mut ip| {
-        let mut k = 0;
-        while k <= s.last_step {
-            k = k.saturating_add(chunk);
-            ip.run_until(k, &mut rec)?;
-            progress.set(k.min(s.last_step));
-            if rec.diverged().is_some() {
-                // [run.stop_on_divergence]: the recorder has stopped; so does the run.
-                return Ok(());
+    // SIGINT or SIGTERM ends the run between two batches of steps, and the file is
+    // finalized with what was completed, as a distributed run's recorder does.
+    let interrupted = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&interrupted))?;
+    }
+    // Run in batches so the bar moves and a signal is heard; the result is the same as
+    // one call.
+    let chunk = (s.last_step / 200).clamp(1, 100);
+    let r = InProcess::new(&s)
+        .map_err(|e| e.to_string())
+        .and_then(|mut ip| {
+            let mut k = 0;
+            while k <= s.last_step {
+                if interrupted.load(Ordering::Relaxed) {
+                    return Err(format!(
+                        "interrupted (SIGINT or SIGTERM) after step {}",
+                        rec.complete_steps().saturating_sub(1)
+                    ));
+                }
+                k = k.saturating_add(chunk);
+                ip.run_until(k, &mut rec).map_err(|e| e.to_string())?;
+                progress.set(k.min(s.last_step));
+                if rec.diverged().is_some() {
+                    // [run.stop_on_divergence]: the recorder has stopped; so does the run.
+                    return Ok(());
+                }
             }
-        }
-        ip.run(&mut rec)
-    });
+            ip.run(&mut rec).map_err(|e| e.to_string())
+        });
     progress.finish();
     let ending = match &r {
         Ok(()) => Ending::Complete,
-        Err(e) => Ending::Aborted(e.to_string()),
+        Err(e) => Ending::Aborted(e.clone()),
     };
     rec.finish(ending)?;
     let wall = t0.elapsed();

@@ -33,6 +33,7 @@ Examples:
   asesim compare a.mcap b.mcap --tol 1e-12                 # exits non-zero above the tolerance
   asesim trim configs/trim/f16_level_150ms_3000m.toml      # steady flight of the F-16
   asesim modes configs/beams/goland_wing.toml --out /tmp/goland_modes.toml
+  asesim recover cut.mcap --out whole.mcap                 # an indexed copy of what a killed recorder left
   asesim assess recordings/oscillator.mcap --window 2..20   # frequency, damping of each mode
   asesim linearize configs/scenarios/typical_section_flutter.toml
   asesim linearize tests/configs/stability/roll_loop_two_nodes.toml --break body.controls:aileron_rad
@@ -124,6 +125,9 @@ enum Cmd {
     /// Normal modes of a beam (Euler-Bernoulli bending in two planes with St Venant
     /// torsion, lumped stores), written as modal data for the elastic node.
     Modes(modes::ModesArgs),
+    /// Rebuild a readable, indexed recording from the sound part of one that was cut
+    /// (its recorder killed) or damaged: what was kept and where the original stopped.
+    Recover(viz::RecoverArgs),
     /// A zenoh router, for runs whose processes are zenoh clients (`--mode client
     /// --connect tcp/HOST:7447`): see docs/distributed.md.
     Router(router::RouterArgs),
@@ -262,6 +266,7 @@ fn main() -> ExitCode {
     // children, whose ping plays a node. (A process that forwards must not run zenoh on one thread: see
     // zbus::configure_runtime.)
     let cli = Cli::parse();
+        Cmd::Recover(a) => viz::recover(&a),
     match &cli.command {
         Cmd::Bench(b) if b.plays_a_node() => zbus::configure_runtime(),
         _ => zbus::default_runtime(),

@@ -168,3 +168,22 @@ pub fn foxglove(a: &FoxgloveArgs) -> Result<()> {
     );
     Ok(())
 }
+
+#[derive(Debug, Args)]
+pub struct RecoverArgs {
+    /// The recording that was cut or damaged (it is only read).
+    pub mcap: PathBuf,
+    /// The file to write (default: FILE.recovered.mcap beside it).
+    #[arg(long, value_name = "FILE.mcap")]
+    pub out: Option<PathBuf>,
+}
+
+pub fn recover(a: &RecoverArgs) -> Result<()> {
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| mcaptools::recover::default_out(&a.mcap));
+    let r = mcaptools::recover::recover(&a.mcap, &out)?;
+    println!("{}", r.report(&a.mcap));
+    Ok(())
+}

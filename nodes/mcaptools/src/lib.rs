@@ -11,6 +11,8 @@
 //!   two recordings and where it happens.
 //! - [`foxglove::add_foxglove`] adds the derived Foxglove channels to a recording
 //!   made without them.
+//! - [`recover::recover`] writes an indexed copy of the sound part of a recording
+//!   that was cut (its recorder killed) or damaged.
 //! - [`plot::plot`] draws time histories (PNG or SVG), one subplot per channel
 //!   selection, all on one time axis.
 //!
@@ -28,6 +30,7 @@ pub mod export;
 pub mod foxglove;
 pub mod plot;
 pub mod read;
+pub mod recover;
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
