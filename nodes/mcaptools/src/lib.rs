@@ -700,3 +700,5 @@ pub fn info(rec: &Recording) -> String {
 
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod tests_recover;
