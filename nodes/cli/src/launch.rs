@@ -171,7 +171,6 @@ pub fn distributed(l: &Launch) -> Result<Outcome> {
     let peer = |c: &mut Command| {
         c.args(["--connect", &hub, "--listen", &listen()]);
     };
-    let git = recorder::git_revision(l.scenario.parent().unwrap_or(Path::new(".")));
 
     let interrupted = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
@@ -215,7 +214,7 @@ pub fn distributed(l: &Launch) -> Result<Outcome> {
         let mut c = Command::new(bins.join("asesim-recorder"));
         common(&mut c);
         peer(&mut c);
-        c.args(["--out", &l.out.display().to_string(), "--git-rev", &git]);
+        c.args(["--out", &l.out.display().to_string()]);
         if l.foxglove {
             c.arg("--foxglove");
         }
@@ -306,7 +305,7 @@ pub fn in_process(l: &Launch) -> Result<Outcome> {
     let run_id = l.run_id.clone().unwrap_or_else(|| s.run().name.clone());
     let meta = RunMeta {
         run_id,
-        git_revision: recorder::git_revision(l.scenario.parent().unwrap_or(Path::new("."))),
+        git_revision: recorder::BUILD_REVISION.to_owned(),
         extra: Default::default(),
     };
     let t0 = Instant::now();

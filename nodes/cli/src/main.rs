@@ -8,6 +8,7 @@ mod launch;
 mod linearize;
 mod modes;
 mod placement;
+mod rerun;
 mod router;
 mod spinner;
 mod sweep;
@@ -27,7 +28,8 @@ Examples:
   asesim run configs/scenarios/oscillator.toml --cpus none   # placement left to the scheduler (default auto)
   asesim check configs/scenarios/*.toml                    # check scenarios without running
   asesim bench                                             # lockstep benchmark (BENCHMARKS.md)
-  asesim info recordings/oscillator.mcap                   # channels, counts, times, scenario
+  asesim info recordings/oscillator.mcap                   # channels, counts, times, scenario, files read
+  asesim rerun recordings/oscillator.mcap --out /tmp/again.mcap   # the run again, from the recording alone
   asesim export recordings/oscillator.mcap --csv /tmp/osc  # one CSV per channel
   asesim plot recordings/oscillator.mcap --channel /mass_a/state:position_m --out fig.png
   asesim compare a.mcap b.mcap --tol 1e-12                 # exits non-zero above the tolerance
@@ -108,8 +110,12 @@ enum Cmd {
     /// Benchmark the lockstep: steps per second in-process and distributed, the raw
     /// zenoh round trip, and their ratio.
     Bench(bench::BenchArgs),
-    /// A recording's channels, message counts, time range, scenario and versions.
+    /// A recording's channels, message counts, time range, scenario and versions, the
+    /// files its run read (path, size, SHA-256) and the build that made it.
     Info(viz::InfoArgs),
+    /// Run a recording again from the files it carries (in a fresh temporary folder,
+    /// with the options it was made with): the same build writes the same bytes.
+    Rerun(rerun::RerunArgs),
     /// Export channels of a recording as CSV (one file per channel, units in the header).
     Export(viz::ExportArgs),
     /// Per channel and field, the largest difference between two recordings and where;
@@ -229,7 +235,13 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Cmd::Bench(a) => bench::run(&a),
-        Cmd::Info(a) => viz::info(&a),
+        Cmd::Info(a) => {
+            viz::info(&a)?;
+            let rec = mcaptools::Recording::open(&a.mcap)?;
+            print!("{}", rerun::describe(&rec));
+            Ok(())
+        }
+        Cmd::Rerun(a) => rerun::run(&a),
         Cmd::Export(a) => viz::export(&a),
         Cmd::Compare(a) => viz::compare(&a),
         Cmd::Plot(a) => viz::plot(&a),

@@ -193,7 +193,7 @@ fn finite3(v: &[f64; 3]) -> bool {
 impl ModalData {
     /// Reads and checks a modal file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path)
+        let text = lockstep::files::read_to_string(path)
             .map_err(|e| ConfigError::new(path, "", format!("cannot read: {e}")))?;
         Self::parse(path, &text)
     }

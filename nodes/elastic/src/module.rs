@@ -238,7 +238,7 @@ impl Elastic {
                 ))
             }
         };
-        let bytes = std::fs::read(&file)
+        let bytes = lockstep::files::read(&file)
             .map_err(|e| ModuleError::new(format!("{}: cannot read: {e}", file.display())))?;
         let mut key_text = format!(
             "{CACHE_FORMAT}|{}|{text}|{:?}|{:?}|{:?}|{}",
@@ -254,7 +254,7 @@ impl Elastic {
         // A modal file that takes its modes from NASTRAN files: their bytes too.
         if p.modal_file.is_some() {
             for f in ModalData::referenced_files(&file, &String::from_utf8_lossy(&bytes)) {
-                let b = std::fs::read(&f)
+                let b = lockstep::files::read(&f)
                     .map_err(|e| ModuleError::new(format!("{}: cannot read: {e}", f.display())))?;
                 key_text.push_str(&format!("|{}", fnv1a64(&b)));
             }

@@ -447,7 +447,8 @@ pub fn import_files(
     units: Units,
 ) -> Result<ModalData, ConfigError> {
     let read = |p: &Path| {
-        std::fs::read_to_string(p).map_err(|e| ConfigError::new(p, "", format!("cannot read: {e}")))
+        lockstep::files::read_to_string(p)
+            .map_err(|e| ConfigError::new(p, "", format!("cannot read: {e}")))
     };
     let (a, b, c) = (read(punch)?, read(f06)?, read(bulk)?);
     import((punch, &a), (f06, &b), (bulk, &c), units)

@@ -197,7 +197,7 @@ struct Loader {
 }
 
 fn read_file(path: &Path) -> Result<RawFile, FcsError> {
-    let text = std::fs::read_to_string(path)
+    let text = lockstep::files::read_to_string(path)
         .map_err(|e| FcsError::new(path, "", "", format!("cannot read: {e}")))?;
     toml::from_str(&text).map_err(|e| {
         let at = e

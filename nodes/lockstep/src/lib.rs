@@ -40,6 +40,7 @@
 //! assert!((p.state()[0] - (-1.0f64).exp()).abs() < 1e-6);
 //! ```
 
+pub mod files;
 mod inprocess;
 pub mod linear;
 mod module;

@@ -62,7 +62,7 @@ impl ConfigError {
 /// Reads and parses a TOML file into `T` (which should `deny_unknown_fields`), with an
 /// error naming the file, the line and the field.
 pub fn load_toml<T: serde::de::DeserializeOwned>(path: &Path) -> Result<(T, String), ConfigError> {
-    let text = std::fs::read_to_string(path)
+    let text = crate::files::read_to_string(path)
         .map_err(|e| ConfigError::new(path, "", format!("cannot read: {e}")))?;
     let value = parse_toml(path, &text)?;
     Ok((value, text))
@@ -288,17 +288,38 @@ pub struct Scenario {
     /// Longest chain of one-way network hops in one RK4 stage with one process per
     /// node ([`Scenario::critical_path`]); a step's critical path is 4 times this.
     pub hops_per_stage: usize,
+    /// Every file the loading read (the scenario's own file too, when loaded from one),
+    /// with its hash: what a recording attaches so that it can be rerun.
+    pub files: crate::files::InputFiles,
 }
 
 impl Scenario {
     /// Loads and checks the scenario at `path` with the given disciplines.
     pub fn load(path: &Path, disciplines: &[Discipline]) -> Result<Self, ConfigError> {
-        let (file, text): (ScenarioFile, String) = load_toml(path)?;
-        Self::from_file(path, text, file, disciplines)
+        let (s, files) = crate::files::collect(|| {
+            let (file, text): (ScenarioFile, String) = load_toml(path)?;
+            Self::from_file(path, text, file, disciplines)
+        });
+        let mut s = s?;
+        s.files = files;
+        Ok(s)
     }
 
     /// Checks an already-parsed scenario (`path` is used for errors and relative paths).
+    /// [`Scenario::files`] then holds the files the modules read (not `path` itself).
     pub fn from_file(
+        path: &Path,
+        text: String,
+        file: ScenarioFile,
+        disciplines: &[Discipline],
+    ) -> Result<Self, ConfigError> {
+        let (s, files) = crate::files::collect(|| Self::check_file(path, text, file, disciplines));
+        let mut s = s?;
+        s.files = files;
+        Ok(s)
+    }
+
+    fn check_file(
         path: &Path,
         text: String,
         file: ScenarioFile,
@@ -504,6 +525,7 @@ impl Scenario {
             nodes,
             last_step,
             hops_per_stage: 0,
+            files: Default::default(),
         };
         s.hops_per_stage = s.critical_path(&|n| n.to_owned()).hops_per_stage;
         Ok(s)

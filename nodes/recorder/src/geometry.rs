@@ -460,7 +460,8 @@ impl AircraftGeometry {
 }
 
 fn read(f: &Path) -> Result<String, ConfigError> {
-    std::fs::read_to_string(f).map_err(|e| ConfigError::new(f, "", format!("cannot read: {e}")))
+    lockstep::files::read_to_string(f)
+        .map_err(|e| ConfigError::new(f, "", format!("cannot read: {e}")))
 }
 
 fn get_f64(t: &toml::Value, k: &str) -> Option<f64> {

@@ -142,30 +142,69 @@ impl std::fmt::Debug for Recorder {
     }
 }
 
-/// The git revision of the working tree at `dir` (`git rev-parse HEAD`, with `-dirty`
-/// when it has uncommitted changes), or `unknown` outside a git checkout.
-pub fn git_revision(dir: &Path) -> String {
-    let run = |args: &[&str]| {
-        std::process::Command::new("git")
-            .args(args)
-            .current_dir(dir)
-            .output()
-            .ok()
-            .filter(|o| o.status.success())
-            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_owned())
-    };
-    match run(&["rev-parse", "HEAD"]) {
-        Some(rev) if !rev.is_empty() => {
-            let dirty = run(&["status", "--porcelain", "--untracked-files=no"])
-                .is_some_and(|s| !s.is_empty());
-            if dirty {
-                format!("{rev}-dirty")
-            } else {
-                rev
-            }
-        }
-        _ => "unknown".to_owned(),
+/// The git revision these binaries were built from (`git rev-parse HEAD`, with
+/// `-dirty` when tracked files had uncommitted changes; `unknown` when built without
+/// git or outside a repository), stamped by `build.rs`: what a recording's
+/// `git_revision` says.
+pub const BUILD_REVISION: &str = env!("ASESIM_GIT_REVISION");
+
+/// Metadata `asesim.files`: attachment name -> SHA-256 (hex) of each file the run read.
+pub const FILES_METADATA: &str = "asesim.files";
+/// Metadata `asesim.rerun`: what `asesim rerun` needs beside the files (`scenario`: the
+/// scenario's attachment name, `scenario_path`: the path the run was given, `run_id`,
+/// `foxglove`: `true` or `false`).
+pub const RERUN_METADATA: &str = "asesim.rerun";
+
+/// The media type of an attached file, from its extension.
+pub fn media_type(name: &str) -> &'static str {
+    match name.rsplit_once('.').map(|(_, e)| e) {
+        Some("toml") => "application/toml",
+        Some("json") => "application/json",
+        Some("csv") => "text/csv",
+        Some("txt" | "md" | "f06" | "pch" | "bdf" | "dat") => "text/plain",
+        _ => "application/octet-stream",
     }
+}
+
+/// Writes every file the run read as an attachment (times 0: the same bytes on every
+/// run), then the `asesim.files` and `asesim.rerun` metadata.
+fn write_inputs(
+    w: &mut Writer<BufWriter<File>>,
+    scenario: &Scenario,
+    inputs: &lockstep::files::InputFiles,
+    run_id: &str,
+    foxglove: bool,
+) -> Result<(), mcap::McapError> {
+    let mut hashes = BTreeMap::new();
+    for (name, f) in inputs.named() {
+        w.attach(&mcap::Attachment {
+            log_time: 0,
+            create_time: 0,
+            media_type: media_type(&name).to_owned(),
+            data: std::borrow::Cow::Borrowed(&f.bytes[..]),
+            name: name.clone(),
+        })?;
+        hashes.insert(name, f.sha256.clone());
+    }
+    w.write_metadata(&Metadata {
+        name: FILES_METADATA.to_owned(),
+        metadata: hashes,
+    })?;
+    let mut md = BTreeMap::new();
+    md.insert(
+        "scenario".to_owned(),
+        inputs.name_of(&scenario.path).unwrap_or_default(),
+    );
+    md.insert(
+        "scenario_path".to_owned(),
+        scenario.path.display().to_string(),
+    );
+    md.insert("run_id".to_owned(), run_id.to_owned());
+    md.insert("foxglove".to_owned(), foxglove.to_string());
+    w.write_metadata(&Metadata {
+        name: RERUN_METADATA.to_owned(),
+        metadata: md,
+    })
 }
 
 /// The MCAP topic of output `port` of `node`.
@@ -264,6 +303,7 @@ impl Recorder {
                 });
             }
         }
+        let mut inputs = scenario.files.clone();
         let fox = match foxglove {
             None => None,
             Some(opt) => {
@@ -286,14 +326,15 @@ impl Recorder {
                 );
                 let mut opt = opt.clone();
                 if opt.geometry.is_none() {
-                    opt.geometry = Some(
-                        geometry::AircraftGeometry::from_scenario(scenario).map_err(|e| {
-                            RecordError::Config {
-                                path: scenario.path.clone(),
-                                message: format!("Foxglove scene geometry: {e}"),
-                            }
-                        })?,
-                    );
+                    // The drawing reads files too: they go with the run's.
+                    let (g, read) = lockstep::files::collect(|| {
+                        geometry::AircraftGeometry::from_scenario(scenario)
+                    });
+                    inputs.extend(&read);
+                    opt.geometry = Some(g.map_err(|e| RecordError::Config {
+                        path: scenario.path.clone(),
+                        message: format!("Foxglove scene geometry: {e}"),
+                    })?);
                 }
                 let deriver = foxglove::Deriver::new(opt, sources, scenario.run().dt_s, start);
                 let mut add = |name: &str, schema: &str, t: &str| -> Result<u16, RecordError> {
@@ -344,7 +385,7 @@ impl Recorder {
             env!("CARGO_PKG_VERSION").to_owned(),
         );
         md.insert("git_revision".to_owned(), meta.git_revision.clone());
-        md.insert("run_id".to_owned(), run_id);
+        md.insert("run_id".to_owned(), run_id.clone());
         md.insert(
             "scenario_path".to_owned(),
             scenario.path.display().to_string(),
@@ -365,6 +406,7 @@ impl Recorder {
             metadata: md,
         })
         .map_err(mc)?;
+        write_inputs(&mut w, scenario, &inputs, &run_id, foxglove.is_some()).map_err(mc)?;
         let watch = match &scenario.run().stop_on_divergence {
             None => None,
             Some(cfg) => {

@@ -94,9 +94,6 @@ struct RecorderCli {
     /// Also write Foxglove channels (3D scene, transforms, log) beside the raw ones.
     #[arg(long)]
     foxglove: bool,
-    /// The git revision to store in the metadata (default: that of the scenario's folder).
-    #[arg(long)]
-    git_rev: Option<String>,
     #[command(flatten)]
     run: RunArgs,
 }
@@ -109,13 +106,10 @@ pub fn recorder_main(disciplines: &[Discipline]) -> u8 {
         "recorder",
         (|| {
             let (s, id) = cli.run.load(disciplines)?;
-            let dir = s.path.parent().map(|p| p.to_owned()).unwrap_or_default();
             let meta = recorder::RunMeta {
                 run_id: id.clone(),
-                git_revision: cli
-                    .git_rev
-                    .clone()
-                    .unwrap_or_else(|| recorder::git_revision(&dir)),
+                // The revision of the binaries that ran (this one's build).
+                git_revision: recorder::BUILD_REVISION.to_owned(),
                 extra: Default::default(),
             };
             run_recorder(&s, &id, &cli.out, &meta, cli.foxglove, &cli.run.zenoh)
