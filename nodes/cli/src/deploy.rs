@@ -96,7 +96,9 @@ pub const MAX_REALTIME: f64 = 1e6;
 /// protocols that the address is `host:port` with a port that exists (0, any port,
 /// only where one listens) and that a numeric host is a real address.
 pub fn check_endpoint(e: &str, listening: bool) -> Result<(), String> {
-    let ep: zenoh::config::EndPoint = e.parse().map_err(|x| format!("not a zenoh endpoint: {x}"))?;
+    let ep: zenoh::config::EndPoint = e
+        .parse()
+        .map_err(|x| format!("not a zenoh endpoint: {x}"))?;
     let proto = ep.protocol().as_str().to_owned();
     let addr = ep.address().as_str().to_owned();
     match proto.as_str() {

@@ -199,23 +199,24 @@ struct Loader {
 fn read_file(path: &Path) -> Result<RawFile, FcsError> {
     let text = lockstep::files::read_to_string(path)
         .map_err(|e| FcsError::new(path, "", "", format!("cannot read: {e}")))?;
-    toml::from_str(&text).map_err(|e| {
-        let at = e
-            .span()
-            .map(|s| {
-                format!(
-                    "line {}",
-                    text[..s.start.min(text.len())].matches('\n').count() + 1
-                )
-            })
-            .unwrap_or_default();
-        FcsError::new(path, "", at, e.message().to_owned())
-    })
-    .and_then(|raw| {
-        lockstep::scenario::finite_numbers(path, &text)
-            .map_err(|e| FcsError::new(path, "", e.field, e.message))?;
-        Ok(raw)
-    })
+    toml::from_str(&text)
+        .map_err(|e| {
+            let at = e
+                .span()
+                .map(|s| {
+                    format!(
+                        "line {}",
+                        text[..s.start.min(text.len())].matches('\n').count() + 1
+                    )
+                })
+                .unwrap_or_default();
+            FcsError::new(path, "", at, e.message().to_owned())
+        })
+        .and_then(|raw| {
+            lockstep::scenario::finite_numbers(path, &text)
+                .map_err(|e| FcsError::new(path, "", e.field, e.message))?;
+            Ok(raw)
+        })
 }
 
 impl Loader {
@@ -305,8 +306,8 @@ pub const MAX_TF_ORDER: usize = 32;
 /// The units a diagram may state (`unit`, `units`, subsystem input units): those of
 /// the message fields' suffixes, degrees, and "1" for a pure number.
 pub const UNITS: &[&str] = &[
-    "1", "rad", "rad/s", "rad/s^2", "deg", "deg/s", "deg/s^2", "m", "m/s", "m/s^2", "Pa",
-    "g", "N", "s",
+    "1", "rad", "rad/s", "rad/s^2", "deg", "deg/s", "deg/s^2", "m", "m/s", "m/s^2", "Pa", "g", "N",
+    "s",
 ];
 
 /// Checks a stated unit against [`UNITS`].
@@ -548,7 +549,10 @@ fn tf_block(
         if p.len() > MAX_TF_ORDER + 1 {
             return Err(f.err(
                 name,
-                format!("{} coefficients: the limit is a polynomial of degree {MAX_TF_ORDER}", p.len()),
+                format!(
+                    "{} coefficients: the limit is a polynomial of degree {MAX_TF_ORDER}",
+                    p.len()
+                ),
             ));
         }
     }
