@@ -231,6 +231,17 @@ fn info_lists_the_files_and_an_altered_file_is_refused_by_name() {
         assert_eq!(rec.metadata["asesim.files"][name], hash);
     }
 
+    // A copy with the Foxglove channels added carries the files too.
+    let r = asesim(&d, &["foxglove", "mo.mcap", "--out", "fx.mcap"]);
+    assert!(r.status.success(), "{}\n{}", r.stdout, r.stderr);
+    let r = asesim(&d, &["info", "fx.mcap"]);
+    assert!(r.status.success(), "{}\n{}", r.stdout, r.stderr);
+    assert!(
+        r.stdout.contains("beams/f16_wing_tip_missile.toml") && !r.stdout.contains("NOT ATTACHED"),
+        "{}",
+        r.stdout
+    );
+
     // One byte of the attached mass file changed, the attachment's CRC set to 0 ("not
     // computed", MCAP spec) so that only the hash can tell.
     let mass = std::fs::read(cfg.join("aircraft/f16/mass.toml")).unwrap();

@@ -167,6 +167,17 @@ pub fn add_foxglove(rec: &Recording, out: &Path, opt: &FoxgloveOptions) -> Resul
         })
         .map_err(mc)?;
     }
+    // The files the run read (`asesim.files` lists them), so the copy can be rerun too.
+    for a in &rec.attachments {
+        w.attach(&mcap::Attachment {
+            log_time: a.log_time,
+            create_time: a.create_time,
+            name: a.name.clone(),
+            media_type: a.media_type.clone(),
+            data: std::borrow::Cow::Borrowed(&a.data),
+        })
+        .map_err(mc)?;
+    }
     let mut written = 0usize;
     let mut emit = |w: &mut mcap::Writer<_>,
                     t_ns: u64,

@@ -8,7 +8,10 @@
 //! whatever order they arrive in, so the same configuration gives the same file,
 //! in-process or distributed. Chunked with zstd, with summary and index; metadata
 //! `asesim` holds the scenario, the version and the git revision, and metadata
-//! `asesim.end` says how the run ended and how many steps are complete.
+//! `asesim.end` says how the run ended and how many steps are complete. Every file the
+//! scenario's loading read ([`lockstep::files`]) is attached (name: its path relative to
+//! the files' common folder; times 0), listed with its SHA-256 in metadata
+//! [`FILES_METADATA`], with what `asesim rerun` needs besides in [`RERUN_METADATA`].
 //!
 //! Created with [`Recorder::create_with_foxglove`], Foxglove-native channels (`foxglove.FrameTransform`,
 //! `foxglove.SceneUpdate`, `foxglove.Log`) derived from the recorded payloads are
