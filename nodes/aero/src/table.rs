@@ -235,7 +235,17 @@ impl Table {
         }
         let mut values = Vec::new();
         let counts: Vec<usize> = axes.iter().map(|a| a.bp.len()).collect();
-        let total: usize = counts.iter().product();
+        // The product of the counts can overflow: bounded before it is used.
+        let total = counts
+            .iter()
+            .try_fold(1usize, |a, &n| a.checked_mul(n))
+            .filter(|&t| t <= MAX_TABLE_VALUES)
+            .ok_or_else(|| {
+                err(
+                    "breakpoints",
+                    format!("breakpoint counts {counts:?} make more than the limit of {MAX_TABLE_VALUES} values"),
+                )
+            })?;
         match &c.values {
             toml::Value::Array(a) if a.iter().all(|v| !v.is_array()) => {
                 flatten(&c.values, &[total], 0, &mut values, &|m| err("values", m))?;
@@ -303,6 +313,9 @@ fn flatten(
     }
     Ok(())
 }
+
+/// The most values a table may hold (the product of its breakpoint counts).
+pub const MAX_TABLE_VALUES: usize = 10_000_000;
 
 /// Loads every table of a file.
 pub fn load_tables(

@@ -149,8 +149,9 @@ pub fn check_endpoint(e: &str, listening: bool) -> Result<(), String> {
 /// Whether `path` is a deployment file (it has `[[host]]` tables) rather than a
 /// scenario; an unreadable or malformed file is left to the scenario loader to name.
 pub fn is_deployment(path: &Path) -> bool {
-    std::fs::read_to_string(path)
+    lockstep::scenario::read_bounded(path)
         .ok()
+        .and_then(|b| String::from_utf8(b).ok())
         .and_then(|t| t.parse::<toml::Table>().ok())
         .is_some_and(|t| t.contains_key("host"))
 }

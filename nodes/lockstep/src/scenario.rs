@@ -99,6 +99,35 @@ pub fn parse_toml<T: serde::de::DeserializeOwned>(
     Ok(value)
 }
 
+/// The largest configuration or data file read, bytes (64 MiB; the largest shipped
+/// one is under 100 kB).
+pub const MAX_FILE_BYTES: u64 = 64 << 20;
+
+/// Reads a whole configuration or data file, refusing one larger than
+/// [`MAX_FILE_BYTES`] or one that is not a regular file (a device or a pipe, which
+/// would be read for ever) before its size becomes an allocation.
+pub fn read_bounded(path: &Path) -> std::io::Result<Vec<u8>> {
+    use std::io::Read;
+    let f = std::fs::File::open(path)?;
+    if !f.metadata()?.is_file() {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            "not a regular file",
+        ));
+    }
+    let mut bytes = Vec::new();
+    f.take(MAX_FILE_BYTES + 1).read_to_end(&mut bytes)?;
+    if bytes.len() as u64 > MAX_FILE_BYTES {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!(
+                "larger than the limit of {MAX_FILE_BYTES} bytes for a configuration or data file"
+            ),
+        ));
+    }
+    Ok(bytes)
+}
+
 /// Refuses NaN and infinities anywhere in a TOML file (TOML spells them `nan`, `inf`):
 /// no quantity of a configuration or data file is meant to be one, and a non-finite
 /// number found here names its file and field instead of surfacing later as a
