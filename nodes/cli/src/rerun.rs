@@ -197,6 +197,13 @@ impl Drop for TempDir {
 
 pub fn run(a: &RerunArgs) -> Result<()> {
     let rec = Recording::open(&a.recording)?;
+    if let Some(t) = &rec.truncated {
+        // Cut or damaged: the files it carries come first, and may still all be there.
+        eprintln!(
+            "asesim rerun: warning: {}: {t}; rerunning from the files it carries",
+            a.recording.display()
+        );
+    }
     let m = made(&rec)?;
     let recorded_text = rec.metadata.get("asesim").and_then(|x| x.get("scenario"));
     let attached = m.files.iter().find(|f| f.name == m.scenario);

@@ -215,7 +215,10 @@ impl Recording {
             return Err(Error::Foreign {
                 path: path.to_owned(),
                 detail: match &p.stop {
-                    Some(s) => format!(" (or {} before it)", at(s).replacen("the file is ", "it is ", 1)),
+                    Some(s) => format!(
+                        " (or {} before it)",
+                        at(s).replacen("the file is ", "it is ", 1)
+                    ),
                     None => String::new(),
                 },
             });

@@ -272,7 +272,7 @@ fn frame(b: &[u8], pos: usize) -> Result<(u8, &[u8], usize), (StopKind, String)>
         return Err((
             StopKind::Cut,
             format!(
-                "a {} record claims {len} bytes, {} are left in the file",
+                "the record there (opcode {op:#04x}, {}) claims {len} bytes, {} are left",
                 op_name(op),
                 left - 9
             ),
@@ -352,9 +352,12 @@ fn check_refs(
     channels: &BTreeMap<u16, ()>,
 ) -> Result<(), String> {
     match item {
-        Item::Channel(c) if c.schema_id != 0 && !schemas.contains_key(&c.schema_id) => Err(
-            format!("channel {} names schema {}, not defined before it", c.topic, c.schema_id),
-        ),
+        Item::Channel(c) if c.schema_id != 0 && !schemas.contains_key(&c.schema_id) => {
+            Err(format!(
+                "channel {} names schema {}, not defined before it",
+                c.topic, c.schema_id
+            ))
+        }
         Item::Message(m) if !channels.contains_key(&m.channel_id) => Err(format!(
             "a message on channel id {}, not defined before it",
             m.channel_id
@@ -384,8 +387,8 @@ fn chunk(
     let raw: Vec<u8> = match compression.as_str() {
         "" => data.to_vec(),
         "zstd" => {
-            let dec = zstd::stream::read::Decoder::new(data)
-                .map_err(|e| format!("zstd decoder: {e}"))?;
+            let dec =
+                zstd::stream::read::Decoder::new(data).map_err(|e| format!("zstd decoder: {e}"))?;
             // At most one byte more than declared: enough to see it lied.
             let mut out = Vec::new();
             dec.take(size + 1)
@@ -427,7 +430,7 @@ fn chunk(
             o if o >= 0x80 => None,
             o => {
                 return Err(format!(
-                    "a {} record (opcode {o:#04x}) at {at} inside, where only schemas, channels and messages belong",
+                    "the record at {at} inside is of opcode {o:#04x} ({}), where only schemas, channels and messages belong",
                     op_name(o)
                 ))
             }

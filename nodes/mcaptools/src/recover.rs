@@ -217,7 +217,12 @@ pub fn recover(input: &Path, out: &Path) -> Result<Recovered, Error> {
         }
     }
     let stopped = match &parsed.stop {
-        Some(s) => format!("{} stopped at offset {}: {}", input.display(), s.offset, s.what),
+        Some(s) => format!(
+            "{} stopped at offset {}: {}",
+            input.display(),
+            s.offset,
+            s.what
+        ),
         None => format!("{} was whole", input.display()),
     };
     if !has_end {

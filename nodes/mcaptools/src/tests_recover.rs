@@ -14,7 +14,8 @@ fn scratch(name: &str) -> PathBuf {
 }
 
 fn oscillator(t_end_s: f64) -> Scenario {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/scenarios/oscillator.toml");
+    let path =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/scenarios/oscillator.toml");
     let (mut f, text): (ScenarioFile, String) = load_toml(&path).unwrap();
     f.run.t_end_s = t_end_s;
     Scenario::from_file(&path, text, f, &[oscillator::DISCIPLINE]).unwrap()
@@ -78,7 +79,11 @@ fn a_killed_recorder_loses_at_most_one_chunk_of_steps() {
             "stopped with {done} complete steps, recovered {}",
             got.steps
         );
-        assert_eq!(got.steps % per_chunk, 0, "chunks close every {per_chunk} steps");
+        assert_eq!(
+            got.steps % per_chunk,
+            0,
+            "chunks close every {per_chunk} steps"
+        );
         let read = crate_read(&std::fs::read(&out).unwrap());
         if got.steps > 0 {
             assert_eq!(read.len(), 4);
@@ -100,7 +105,9 @@ fn recover_on_a_file_cut_anywhere_keeps_an_exact_prefix_of_whole_steps() {
     let bytes = std::fs::read(&full).unwrap();
     let whole = crate_read(&bytes);
     let mut rng = Rng(0xC0FF_EE13);
-    let mut offsets: Vec<usize> = (0..150).map(|_| (rng.next() % bytes.len() as u64) as usize).collect();
+    let mut offsets: Vec<usize> = (0..150)
+        .map(|_| (rng.next() % bytes.len() as u64) as usize)
+        .collect();
     offsets.extend([0, 1, 8, 9, 17, bytes.len() - 1, bytes.len()]);
     let (mut ok, mut refused) = (0, 0);
     let (mut first_ok, mut last_refused) = (usize::MAX, 0);
@@ -119,7 +126,10 @@ fn recover_on_a_file_cut_anywhere_keeps_an_exact_prefix_of_whole_steps() {
                 }
                 let rec = Recording::open(&out).unwrap();
                 assert!(rec.truncated.is_none(), "cut at {n}: {:?}", rec.truncated);
-                assert_eq!(rec.metadata["asesim.end"]["complete_steps"], got.steps.to_string());
+                assert_eq!(
+                    rec.metadata["asesim.end"]["complete_steps"],
+                    got.steps.to_string()
+                );
             }
             Err(e) => {
                 refused += 1;
@@ -155,7 +165,10 @@ fn the_recorder_refuses_forged_messages_and_an_aborted_file_ends_at_its_last_com
         velocity_m_s: 0.0,
     });
     let e = r.record(f, done, 1, &state).unwrap_err().to_string();
-    assert!(e.contains("MassState payload on a channel of Force1D"), "{e}");
+    assert!(
+        e.contains("MassState payload on a channel of Force1D"),
+        "{e}"
+    );
     let e = r.record(a, 99_999, 1, &state).unwrap_err().to_string();
     assert!(e.contains("outside the run"), "{e}");
     let e = r.record(a, 0, 1, &state).unwrap_err().to_string();
@@ -164,7 +177,8 @@ fn the_recorder_refuses_forged_messages_and_an_aborted_file_ends_at_its_last_com
     r.record(a, done, 1, &state).unwrap();
     let e = r.record(a, done, 1, &state).unwrap_err().to_string();
     assert!(e.contains("a second message"), "{e}");
-    r.finish(recorder::Ending::Aborted("forged".into())).unwrap();
+    r.finish(recorder::Ending::Aborted("forged".into()))
+        .unwrap();
     let read = crate_read(&std::fs::read(&out).unwrap());
     assert_eq!(read.len(), 4);
     for (topic, m) in &read {

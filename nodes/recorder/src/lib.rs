@@ -534,8 +534,7 @@ impl Recorder {
                 "stage {stage} of step {step} arrived after it was recorded"
             )));
         }
-        if !self.pending.contains_key(&(step, stage)) && self.pending.len() >= MAX_PENDING_SLOTS
-        {
+        if !self.pending.contains_key(&(step, stage)) && self.pending.len() >= MAX_PENDING_SLOTS {
             return Err(refuse(format!(
                 "more than {MAX_PENDING_SLOTS} steps and stages wait for messages: a sender is far ahead of the others"
             )));
