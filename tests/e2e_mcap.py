@@ -6,6 +6,7 @@ count (one per step per channel) and the final state against the exact solution
 (matrix exponential of the chain's 4x4 system, computed here independently of the
 Rust code)."""
 
+import hashlib
 import json
 import math
 import subprocess
@@ -98,6 +99,7 @@ def main():
                 channels[channel.topic] = (schema, channel)
                 msgs.setdefault(channel.topic, []).append(message)
             md = {m.name: m.metadata for m in reader.iter_metadata()}
+            attached = {a.name: a.data for a in reader.iter_attachments()}
         expected = {f"/{n['name']}/{p}" for n in sc["node"] for p in
                     (["state"] if n["module"] == "mass" else ["force_on_a", "force_on_b"])}
         check("one channel per output topic", set(channels) == expected, f"{sorted(channels)} vs {sorted(expected)}")
@@ -113,6 +115,15 @@ def main():
             check(f"{topic}: log_time is simulation time in ns",
                   times == [round(k * sc["run"]["dt_s"] * 1e9) for k in range(steps + 1)])
         check("metadata: scenario and versions", "asesim" in md and {"scenario", "asesim_version", "git_revision"} <= set(md["asesim"]))
+        # The files the run read, attached, their SHA-256 (hashlib's) as listed: the
+        # oscillator reads its scenario only.
+        listed = md.get("asesim.files", {})
+        check("attachments: the scenario file, byte for byte",
+              attached == {SCENARIO.name: SCENARIO.read_bytes()}, str(sorted(attached)))
+        check("metadata: asesim.files lists each attachment's SHA-256",
+              listed == {n: hashlib.sha256(b).hexdigest() for n, b in attached.items()}, str(listed))
+        check("metadata: asesim.rerun names the attached scenario",
+              md.get("asesim.rerun", {}).get("scenario") == SCENARIO.name, str(md.get("asesim.rerun")))
         check("metadata: run complete", md.get("asesim.end", {}).get("status") == "complete", str(md.get("asesim.end")))
         t_end = sc["run"]["t_end_s"]
         x = exact_state(sc, t_end)
