@@ -198,6 +198,12 @@ pub fn is_deployment(path: &Path) -> bool {
                 }
             }
         }
+        if let Some(o) = &d.out {
+            let t = o.to_string_lossy();
+            if t.is_empty() || t.ends_with('/') || o.file_name().is_none() {
+                bail!("{f}: out: '{t}' names no file (the recording, e.g. recordings/run.mcap)");
+            }
+        }
         for (i, h) in d.hosts.iter().enumerate() {
             for (field, list, listening) in [
                 ("connect", &h.connect, false),
@@ -211,13 +217,12 @@ pub fn is_deployment(path: &Path) -> bool {
                 }
             }
             if let Some(z) = &h.zenoh_config {
-                zenoh::Config::from_file(z).map_err(|e| {
-                    anyhow!(
-                        "{f}: host[{i}] ('{}').zenoh_config: {}: {e}",
-                        h.name,
-                        z.display()
-                    )
-                })?;
+                // Named as the deployment writes it (relative to its folder).
+                let shown = z.strip_prefix(dir).unwrap_or(z).display();
+                let field = format!("{f}: host[{i}] ('{}').zenoh_config = '{shown}'", h.name);
+                lockstep::scenario::read_bounded(z)
+                    .map_err(|e| anyhow!("{field}: cannot read: {e}"))?;
+                zenoh::Config::from_file(z).map_err(|e| anyhow!("{field}: {e}"))?;
             }
         }
                     h.name,
