@@ -71,6 +71,7 @@ fn every_shipped_scenario_carries_every_file_it_references() {
         .collect();
     scenarios.sort();
     assert!(scenarios.len() >= 20, "{} scenarios", scenarios.len());
+    let d = scratch("rerun-complete");
     let mut total = 0;
     for sp in &scenarios {
         let s = lockstep::Scenario::load(sp, asesim_nodes::DISCIPLINES).unwrap();
@@ -101,10 +102,29 @@ fn every_shipped_scenario_carries_every_file_it_references() {
             assert_eq!(*f.bytes, *std::fs::read(&on_disk).unwrap());
         }
         total += s.files.len();
+        // What the recorder attaches is that set, byte for byte (the file's header
+        // only: no step is run).
+        let out = d.join("header.mcap");
+        let mut r = recorder::Recorder::create(&out, &s, &recorder::RunMeta::default()).unwrap();
+        r.finish(recorder::Ending::Aborted("header only".into()))
+            .unwrap();
+        let bytes = std::fs::read(&out).unwrap();
+        let mut attached = BTreeSet::new();
+        for rec in mcap::read::LinearReader::new(&bytes).unwrap() {
+            if let mcap::records::Record::Attachment { header, data, .. } = rec.unwrap() {
+                let on_disk = s.files.root().join(&header.name);
+                assert_eq!(*data, *std::fs::read(&on_disk).unwrap(), "{}", header.name);
+                attached.insert(std::fs::canonicalize(on_disk).unwrap());
+            }
+        }
+        assert_eq!(attached, read, "{}", sp.display());
+        let md = read_mcap(&out).metadata;
+        assert_eq!(md["asesim.files"].len(), read.len(), "{}", sp.display());
     }
     // The F-16 scenarios carry their aircraft, tables, mass, beams and diagrams: far
     // more than one file each.
     assert!(total > 2 * scenarios.len(), "{total} files in all");
+    let _ = std::fs::remove_dir_all(&d);
 }
 
 /// Records `scenario` (relative to the repository root, as a user types it) from the
