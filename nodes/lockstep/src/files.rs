@@ -126,7 +126,7 @@ thread_local! {
 
 /// Reads a whole file, noting it in the open registries (if any).
 pub fn read(path: &Path) -> std::io::Result<Vec<u8>> {
-    let bytes = std::fs::read(path)?;
+    let bytes = crate::scenario::read_bounded(path)?;
     let open = OPEN.with(|o| !o.borrow().is_empty());
     if open {
         let key = canonical(path);
