@@ -1,6 +1,10 @@
-//! Configuration checks: every shipped scenario loads; every malformed one under
-//! tests/configs/bad/ is rejected, before any process starts, with an error naming the
+//! Configuration checks: every shipped scenario loads; every malformed file under
+//! tests/configs/bad/ (scenarios and deployments, one fault each, their bad data files
+//! in data/) is refused by `asesim check` and by every way of running it (`run`,
+//! `run --in-process`; `deploy --check`, `deploy --host`) before any process starts,
+//! with exit status 1 (no panic, no abort), nothing written, and an error naming the
 //! file and the field (the text each must produce is on its first line, `# expect:`).
+//! The rules are docs/configs.md.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use asesim_tests::{asesim_run, bin, root, run_with_timeout, scratch};
