@@ -32,11 +32,30 @@ pub struct PilotCommands {
     pub throttle: f64,
 }
 
-/// An atmospheric disturbance: the wind velocity of the air mass at the aircraft.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+/// An atmospheric disturbance: the wind velocity of the air mass at the aircraft, its
+/// rate and its rotation. The air-relative velocity is the body velocity less
+/// `C_bn wind_ned_m_s + wind_body_m_s`, the air-relative rates the body rates less
+/// `rotation_body_rad_s`. Every field but `wind_ned_m_s` defaults to zero when read
+/// from JSON (an fcs diagram that builds a Gust by field names).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Gust {
     /// Wind (air-mass) velocity in the north-east-down frame, m/s.
     pub wind_ned_m_s: [f64; 3],
+    /// d/dt of `wind_ned_m_s`, m/s^2 (zero from a source that does not give it: the
+    /// `gust` module's shapes).
+    #[serde(default)]
+    pub wind_rate_ned_m_s2: [f64; 3],
+    /// Wind along the aircraft's body axes, m/s (turbulence in body axes), added to the
+    /// NED part once that is rotated into body axes.
+    #[serde(default)]
+    pub wind_body_m_s: [f64; 3],
+    /// d/dt of the components `wind_body_m_s`, m/s^2.
+    #[serde(default)]
+    pub wind_rate_body_m_s2: [f64; 3],
+    /// Angular velocity of the air mass in body axes, rad/s (turbulence's rotational
+    /// terms; see the `signals` crate's `turbulence` docs for the signs).
+    #[serde(default)]
+    pub rotation_body_rad_s: [f64; 3],
 }
 
 /// Motion of the elastic structure at the aerodynamic strips (elastic node -> aero),

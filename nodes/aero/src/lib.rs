@@ -174,13 +174,12 @@ impl Module for AeroModule {
     ) -> Result<Payload, ModuleError> {
         let s = u.get_as::<RigidBodyState>(0)?;
         let c = u.get_as::<ControlInputs>(1)?;
-        let wind = if self.gust {
-            u.get_as::<Gust>(2)?.wind_ned_m_s
-        } else {
-            [0.0; 3]
-        };
         let air = self.atmosphere.at(s.h_m);
-        Ok(self.model.loads(s, c, wind, &air).into())
+        if self.gust {
+            let g = u.get_as::<Gust>(2)?;
+            return Ok(self.model.loads_in_gust(s, c, g, &air).into());
+        }
+        Ok(self.model.loads(s, c, [0.0; 3], &air).into())
     }
 }
 
@@ -255,7 +254,8 @@ impl Module for EngineModule {
     ) -> Result<Payload, ModuleError> {
         let s = u.get_as::<RigidBodyState>(0)?;
         let wind = if self.gust {
-            u.get_as::<Gust>(2)?.wind_ned_m_s
+            let g = u.get_as::<Gust>(2)?;
+            ned_equivalent(s, g)
         } else {
             [0.0; 3]
         };
@@ -273,6 +273,20 @@ impl Module for EngineModule {
         dx[0] = Engine::power_dot(x[0], u.get_as::<ControlInputs>(1)?.throttle);
         Ok(())
     }
+}
+
+/// A gust's whole wind in NED axes: its NED part plus its body-axes part rotated out
+/// (the engine needs the airspeed only). A NED-only gust gives its NED wind unchanged.
+fn ned_equivalent(s: &RigidBodyState, g: &Gust) -> [f64; 3] {
+    let mut w = g.wind_ned_m_s;
+    if g.wind_body_m_s != [0.0; 3] {
+        let c = rigid::dcm_body_from_ned(&s.body_from_ned);
+        let b = g.wind_body_m_s;
+        for (i, wi) in w.iter_mut().enumerate() {
+            *wi += c[0][i] * b[0] + c[1][i] * b[1] + c[2][i] * b[2];
+        }
+    }
+    w
 }
 
 /// `[node.params]` of a `trim_controls` node: constant controls (SI).

@@ -21,7 +21,7 @@ use crate::vars::Var;
 use atmos::Air;
 use lockstep::scenario::load_toml;
 use lockstep::ConfigError;
-use msgs::{AeroLoads, ControlInputs, RigidBodyState};
+use msgs::{AeroLoads, ControlInputs, Gust, RigidBodyState};
 use rigid::{dcm_body_from_ned, Units, FT_TO_M};
 use serde::Deserialize;
 use std::collections::BTreeMap;
@@ -322,10 +322,45 @@ impl AeroModel {
         wind_ned_m_s: [f64; 3],
         air: &Air,
     ) -> AeroLoads {
+        self.loads_in(s, u, wind_ned_m_s, None, air)
+    }
+
+    /// [`AeroModel::loads`] in a whole [`Gust`]: its NED wind plus its body-axes wind,
+    /// and the body rates less its rotation (turbulence's p_g, q_g, r_g) in p-hat,
+    /// q-hat, r-hat. A gust of NED wind alone gives the bits of `loads`.
+    pub fn loads_in_gust(
+        &self,
+        s: &RigidBodyState,
+        u: &ControlInputs,
+        g: &Gust,
+        air: &Air,
+    ) -> AeroLoads {
+        self.loads_in(s, u, g.wind_ned_m_s, Some(g), air)
+    }
+
+    fn loads_in(
+        &self,
+        s: &RigidBodyState,
+        u: &ControlInputs,
+        wind_ned_m_s: [f64; 3],
+        gust: Option<&Gust>,
+        air: &Air,
+    ) -> AeroLoads {
         let c = dcm_body_from_ned(&s.body_from_ned);
-        let wb: [f64; 3] = std::array::from_fn(|i| {
+        let mut wb: [f64; 3] = std::array::from_fn(|i| {
             c[i][0] * wind_ned_m_s[0] + c[i][1] * wind_ned_m_s[1] + c[i][2] * wind_ned_m_s[2]
         });
+        // Added only when present, so that a NED-only gust keeps every bit (x + 0.0
+        // would turn a -0.0 into +0.0); rates less +0.0 are exact.
+        let mut rot = [0.0; 3];
+        if let Some(g) = gust {
+            if g.wind_body_m_s != [0.0; 3] {
+                for (w, b) in wb.iter_mut().zip(g.wind_body_m_s) {
+                    *w += b;
+                }
+            }
+            rot = g.rotation_body_rad_s;
+        }
         let va: [f64; 3] = std::array::from_fn(|i| s.velocity_body_m_s[i] - wb[i]);
         let vt = (va[0] * va[0] + va[1] * va[1] + va[2] * va[2]).sqrt();
         let (alpha, beta) = if vt > 0.0 {
@@ -357,9 +392,9 @@ impl AeroModel {
         set(Var::AltitudeFt, s.h_m / FT_TO_M);
         set(Var::QbarPa, qbar);
         set(Var::AirspeedMS, vt);
-        set(Var::PHat, s.p_rad_s * self.b_m * half_v);
-        set(Var::QHat, s.q_rad_s * self.c_m * half_v);
-        set(Var::RHat, s.r_rad_s * self.b_m * half_v);
+        set(Var::PHat, (s.p_rad_s - rot[0]) * self.b_m * half_v);
+        set(Var::QHat, (s.q_rad_s - rot[1]) * self.c_m * half_v);
+        set(Var::RHat, (s.r_rad_s - rot[2]) * self.b_m * half_v);
         set(Var::AlphaDotHat, 0.0);
         let (c0, c1) = self.coefficients(&vals, self.c_m * half_v);
         let qs = qbar * self.s_m2;

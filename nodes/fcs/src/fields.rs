@@ -305,6 +305,7 @@ mod tests {
         let ps = [
             Payload::Gust(Gust {
                 wind_ned_m_s: [1.0, -2.0, 3.5],
+                ..Gust::default()
             }),
             Payload::StripMotion(StripMotion {
                 plunge_m: vec![0.1, 0.2],

@@ -45,7 +45,9 @@ use lockstep::scenario::{load_toml, params};
 use lockstep::{
     ConfigError, Ctx, Discipline, InputSpec, Inputs, Module, ModuleError, NodeConfig, OutputSpec,
 };
-use msgs::{AeroLoads, BodyAccelerations, EngineOutput, Payload, PayloadKind, RigidBodyState};
+use msgs::{
+    AeroLoads, BodyAccelerations, EngineOutput, Gust, Payload, PayloadKind, RigidBodyState,
+};
 use serde::Deserialize;
 use std::path::Path;
 
@@ -574,8 +576,22 @@ impl RigidBody {
         })
     }
 
-    /// The state derivative at state `x` (length 13) under `loads`.
+    /// The state derivative at state `x` (length 13) under `loads`, the wind constant in
+    /// NED axes.
     pub fn derivatives(&self, x: &[f64], loads: &Loads) -> Result<Derivatives, DynamicsError> {
+        self.derivatives_in_wind(x, loads, [0.0; 3])
+    }
+
+    /// [`RigidBody::derivatives`] in a wind that changes: `wind_rate_body_m_s2` is the
+    /// rate of the body-axes wind beyond the rotation of a constant NED wind
+    /// (`d/dt(w_b) = -omega x w_b + wind_rate_body_m_s2`), which the air-relative
+    /// alpha-dot includes. Zero gives the bits of `derivatives`.
+    pub fn derivatives_in_wind(
+        &self,
+        x: &[f64],
+        loads: &Loads,
+        wind_rate_body_m_s2: [f64; 3],
+    ) -> Result<Derivatives, DynamicsError> {
         let v = [x[0], x[1], x[2]];
         let w = [x[3], x[4], x[5]];
         let q = &x[6..10];
@@ -594,8 +610,8 @@ impl RigidBody {
         let f1 = loads.force_per_alpha_dot_n_s;
         let mut alpha_dot_air = 0.0;
         if uw2 > 0.0 && (f1[0] != 0.0 || f1[2] != 0.0) {
-            let ua_d = vd[0] + wxwb[0];
-            let wa_d = vd[2] + wxwb[2];
+            let ua_d = vd[0] + wxwb[0] - wind_rate_body_m_s2[0];
+            let wa_d = vd[2] + wxwb[2] - wind_rate_body_m_s2[2];
             let ad0 = (ua * wa_d - wa * ua_d) / uw2;
             let k = (ua * f1[2] - wa * f1[0]) * self.inv_mass / uw2;
             let den = 1.0 - k;
@@ -720,6 +736,10 @@ pub struct RigidParams {
     /// elastic wing (the aerodynamics node's `wing` module).
     #[serde(default)]
     pub increment: bool,
+    /// Take a `gust` input (Gust, after the others), whose wind rate the air-relative
+    /// alpha-dot includes (the aerodynamics node reads the same gust).
+    #[serde(default)]
+    pub gust: bool,
     #[serde(default)]
     pub gravity: Gravity,
     /// Overrides the file's c.g. position (datum, body axes, m).
@@ -740,6 +760,7 @@ pub struct RigidModule {
     x0: [f64; N_STATES],
     engine: bool,
     increment: bool,
+    gust: bool,
     /// Names and positions relative to the c.g., m.
     locations: Vec<(String, [f64; 3])>,
 }
@@ -760,6 +781,7 @@ impl RigidModule {
             &p.locations,
         )?;
         m.increment = p.increment;
+        m.gust = p.gust;
         Ok(m)
     }
 
@@ -809,6 +831,7 @@ impl RigidModule {
             x0,
             engine,
             increment: false,
+            gust: false,
             locations,
         })
     }
@@ -833,10 +856,29 @@ impl RigidModule {
 
     fn eval(&self, x: &[f64], u: &Inputs<'_>) -> Result<Derivatives, ModuleError> {
         let l = self.loads(u)?;
+        if self.gust {
+            let g = u.get_as::<Gust>(1 + usize::from(self.engine) + usize::from(self.increment))?;
+            return self
+                .body
+                .derivatives_in_wind(x, &l, wind_rate_body(x, g))
+                .map_err(|e| ModuleError::new(e.to_string()));
+        }
         self.body
             .derivatives(x, &l)
             .map_err(|e| ModuleError::new(e.to_string()))
     }
+}
+
+/// The rate of a gust's body-axes wind beyond `-omega x w_b` at state `x`: the NED
+/// wind's rate rotated into body axes, plus the body-axes part's own rate and
+/// `omega x` that part (its components are given along the moving axes).
+pub fn wind_rate_body(x: &[f64], g: &Gust) -> [f64; 3] {
+    let c = dcm_body_from_ned(&x[6..10]);
+    let wn = g.wind_rate_ned_m_s2;
+    let wxb = cross([x[3], x[4], x[5]], g.wind_body_m_s);
+    std::array::from_fn(|i| {
+        c[i][0] * wn[0] + c[i][1] * wn[1] + c[i][2] * wn[2] + g.wind_rate_body_m_s2[i] + wxb[i]
+    })
 }
 
 /// The aerodynamic loads `a` with the force, moment and alpha-dot terms of an increment
@@ -867,11 +909,15 @@ impl Module for RigidModule {
         if self.increment {
             v.push(InputSpec::new("increment", PayloadKind::AeroLoads));
         }
+        if self.gust {
+            v.push(InputSpec::new("gust", PayloadKind::Gust));
+        }
         v
     }
     fn outputs(&self) -> Vec<OutputSpec> {
-        let all = [0, 1, 2];
-        let ft = &all[..1 + usize::from(self.engine) + usize::from(self.increment)];
+        let all = [0, 1, 2, 3];
+        let ft = &all
+            [..1 + usize::from(self.engine) + usize::from(self.increment) + usize::from(self.gust)];
         vec![
             OutputSpec::new("state", PayloadKind::RigidBodyState, &[]),
             OutputSpec::new("accel", PayloadKind::BodyAccelerations, ft),

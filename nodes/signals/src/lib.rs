@@ -13,6 +13,7 @@
 //! | `surfaces` | `controls`  | [`msgs::ControlInputs`] | `elevator_rad`, `aileron_rad`, `rudder_rad`, `throttle` |
 //! | `pilot`    | `commands`  | [`msgs::PilotCommands`] | `nz_cmd_g`, `roll_rate_cmd_rad_s`, `pedal_rad`, `throttle` |
 //! | `gust`     | `gust`      | [`msgs::Gust`]          | `wind_north_m_s`, `wind_east_m_s`, `wind_down_m_s`  |
+//! | `turbulence` | `gust`    | [`msgs::Gust`]          | Dryden or von Karman turbulence, see below          |
 //!
 //! None has states, inputs or feedthrough. Each field is its `base` value plus the sum
 //! of every channel on it. Values are in the field's unit; an angle or rate field may
@@ -70,6 +71,21 @@
 //! SplitMix64 sequence ([`random`]) indexed by (seed, sample index), so a sample never
 //! depends on the samples drawn before it; give each random channel its own seed.
 //!
+//! # Turbulence
+//!
+//! The `turbulence` module publishes continuous atmospheric turbulence of MIL-F-8785C /
+//! MIL-HDBK-1797: `u_g, v_g, w_g` along the body axes (`axes = "body"`, default) or
+//! north, east, down (`axes = "ned"`), their rates, and with `wingspan_m` the
+//! rotational terms `p_g, q_g, r_g`; scale lengths and intensities by altitude and
+//! probability of exceedance (`intensity = "light" | "moderate" | "severe"`, or
+//! `probability_of_exceedance` of Fig. 7 with `wind_speed_20ft_m_s` below 2000 ft).
+//! Dryden by its exact shaping filters, von Karman by the standard's rational
+//! approximations, each discretized exactly and driven by the seeded Gaussian
+//! sequence: a pure function of `seed` and the step. Keys, formulas, sources and
+//! signs: [`turbulence`]; example: `configs/scenarios/f16_turbulence.toml`. Checked
+//! against the standard's intensities and (Welch, long run) spectra in
+//! `tests/turbulence.rs`.
+//!
 //! Discontinuities: a time within [`shape::EDGE_TOLERANCE`] (relative) of an edge is on
 //! it, so an edge on a step boundary switches exactly at that step. A source is a
 //! continuous-time input: RK4 stage 4 of step k is at t_{k+1} and sees an edge placed there.
@@ -103,6 +119,7 @@
 pub mod random;
 pub mod shape;
 mod source;
+pub mod turbulence;
 
 pub use shape::{Distribution, Interpolation, Shape, Signal, SignalError, Sweep};
 pub use source::{Channel, Sampling, Source, SourceKind};
@@ -114,7 +131,7 @@ use std::path::Path;
 pub const DISCIPLINE: Discipline = Discipline {
     name: "inputs",
     binary: "asesim-inputs",
-    modules: &["surfaces", "pilot", "gust"],
+    modules: &["surfaces", "pilot", "gust", "turbulence"],
     build,
 };
 
@@ -123,6 +140,11 @@ fn build(node: &NodeConfig, _dir: &Path) -> Result<Box<dyn Module>, ModuleError>
         "surfaces" => SourceKind::Surfaces,
         "pilot" => SourceKind::Pilot,
         "gust" => SourceKind::Gust,
+        "turbulence" => {
+            return turbulence::TurbulenceSpec::from_params(&node.params)
+                .map(|s| Box::new(turbulence::Turbulence::new(s)) as Box<dyn Module>)
+                .map_err(|e| ModuleError::new(e.to_string()));
+        }
         other => return Err(ModuleError::new(format!("unknown module '{other}'"))),
     };
     // Errors already carry the field path from `params` down.

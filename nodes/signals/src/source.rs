@@ -68,6 +68,7 @@ impl SourceKind {
             .into(),
             SourceKind::Gust => Gust {
                 wind_ned_m_s: [v[0], v[1], v[2]],
+                ..Gust::default()
             }
             .into(),
         }
