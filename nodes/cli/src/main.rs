@@ -235,12 +235,7 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Cmd::Bench(a) => bench::run(&a),
-        Cmd::Info(a) => {
-            viz::info(&a)?;
-            let rec = mcaptools::Recording::open(&a.mcap)?;
-            print!("{}", rerun::describe(&rec));
-            Ok(())
-        }
+        Cmd::Info(a) => viz::info(&a),
         Cmd::Rerun(a) => rerun::run(&a),
         Cmd::Export(a) => viz::export(&a),
         Cmd::Compare(a) => viz::compare(&a),

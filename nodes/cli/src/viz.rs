@@ -27,6 +27,7 @@ pub struct InfoArgs {
 pub fn info(a: &InfoArgs) -> Result<()> {
     let rec = Recording::open(&a.mcap)?;
     print!("{}", mcaptools::info(&rec));
+    print!("{}", crate::rerun::describe(&rec));
     Ok(())
 }
 
