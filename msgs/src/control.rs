@@ -75,3 +75,26 @@ pub struct HopFigures {
     pub transit_ns: u64,
     pub timed_deliveries: u64,
 }
+
+/// What a participant holds and waits for, sent on its [`crate::Topic::Status`] key
+/// right after each heartbeat ([`Status`]), so that the coordinator can tell a node
+/// that computes for ever from one whose input never comes (and name that input and
+/// its sender). Optional for a node in another language: without it the coordinator
+/// watches that node by heartbeat silence alone.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct WaitState {
+    pub node: String,
+    /// The step and stage it works on (as in its [`Status`]).
+    pub step: u64,
+    pub stage: u8,
+    /// How long its current computation has run, ns; 0 when it is not computing
+    /// (waiting for an input, a grant or the start).
+    pub computing_ns: u64,
+    /// The inputs of (step, stage) it has not received, each `sender/port`.
+    pub missing: Vec<String>,
+    /// Its output ports already published at (step, stage).
+    pub sent: Vec<String>,
+    /// The coordinator's only (0 from a node): its hang timeout, ns. Nodes take the
+    /// coordinator for gone when its heartbeat is silent this long.
+    pub hang_timeout_ns: u64,
+}

@@ -46,7 +46,7 @@ mod topics;
 
 pub use aircraft::{ControlInputs, Gust, PilotCommands, StripLoads, StripMotion};
 pub use codec::{decode, decode_stamped, encode, encode_into, CodecError, Stamped};
-pub use control::{Control, HopFigures, NodePhase, Status};
+pub use control::{Control, HopFigures, NodePhase, Status, WaitState};
 pub use elastic::{ElasticAcceleration, ElasticMotion};
 pub use fcs::FcsSignals;
 pub use flight::{AeroLoads, BodyAccelerations, EngineOutput, RigidBodyState};
@@ -188,6 +188,7 @@ payloads! {
     FcsSignals,
     ElasticAcceleration,
     HopFigures,
+    WaitState,
 }
 
 /// Appends every number in the JSON form of a payload to `out`, named by its path

@@ -205,6 +205,28 @@ impl Participant {
             .collect()
     }
 
+    /// [`Participant::missing_inputs`] as a bit mask (bit i: input i), without
+    /// allocating: what a heartbeat reports. Inputs past the 64th are not reported.
+    pub fn missing_mask(&self) -> u64 {
+        self.current
+            .iter()
+            .take(64)
+            .enumerate()
+            .filter(|(_, v)| v.is_none())
+            .fold(0, |m, (i, _)| m | (1u64 << i))
+    }
+
+    /// The output ports published at the current stage, as a bit mask (bit j: output
+    /// j; outputs past the 64th are not reported).
+    pub fn published_mask(&self) -> u64 {
+        self.published
+            .iter()
+            .take(64)
+            .enumerate()
+            .filter(|(_, p)| **p)
+            .fold(0, |m, (j, _)| m | (1u64 << j))
+    }
+
     /// Hands the participant a value for input port `input`, stamped (step, stage).
     /// Values for later stages are kept until their stage.
     pub fn deliver(

@@ -21,7 +21,7 @@ use std::path::Path;
 pub const DISCIPLINE: Discipline = Discipline {
     name: "oscillator",
     binary: "asesim-oscillator",
-    modules: &["mass", "coupling"],
+    modules: &["mass", "coupling", "test_mass"],
     build,
 };
 
@@ -55,6 +55,7 @@ fn build(node: &NodeConfig, _dir: &Path) -> Result<Box<dyn Module>, ModuleError>
     match node.module.as_str() {
         "mass" => Ok(Box::new(Mass::new(params(node)?)?)),
         "coupling" => Ok(Box::new(Coupling::new(params(node)?)?)),
+        "test_mass" => Ok(Box::new(TestMass::new(params(node)?)?)),
         other => Err(ModuleError::new(format!("unknown module '{other}'"))),
     }
 }
@@ -178,6 +179,107 @@ impl Module for Coupling {
             + self.p.damping_n_s_m * (b.velocity_m_s - a.velocity_m_s);
         let force_n = if port == 0 { f_on_a } else { -f_on_a };
         Ok(Force1D { force_n }.into())
+    }
+}
+
+/// Parameters of a `test_mass` node: those of a `mass`, and the fault it plays.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TestMassParams {
+    pub mass_kg: f64,
+    #[serde(default)]
+    pub anchor_stiffness_n_m: f64,
+    #[serde(default)]
+    pub anchor_damping_n_s_m: f64,
+    #[serde(default)]
+    pub x0_m: f64,
+    #[serde(default)]
+    pub v0_m_s: f64,
+    /// At stage 1 of this step, sleep in a loop for ever (a computation that never
+    /// returns).
+    #[serde(default)]
+    pub hang_at_step: Option<u64>,
+    /// Sleep this long at stage 1 of every step (a slow node), ms.
+    #[serde(default)]
+    pub sleep_ms_per_step: f64,
+}
+
+/// A test aid, not a model: a [`Mass`] that hangs or is slow on purpose, so that the
+/// coordinator's hang detection can be tested on real node processes
+/// (tests/hangs.rs). Its numbers are those of a `mass`.
+#[derive(Debug, Clone)]
+pub struct TestMass {
+    mass: Mass,
+    hang_at_step: Option<u64>,
+    sleep: std::time::Duration,
+}
+
+impl TestMass {
+    pub fn new(p: TestMassParams) -> Result<Self, ModuleError> {
+        non_negative("sleep_ms_per_step", p.sleep_ms_per_step)?;
+        if p.sleep_ms_per_step > 60_000.0 {
+            return Err(ModuleError::new(format!(
+                "params.sleep_ms_per_step must be <= 60000, got {}",
+                p.sleep_ms_per_step
+            )));
+        }
+        let mass = Mass::new(MassParams {
+            mass_kg: p.mass_kg,
+            anchor_stiffness_n_m: p.anchor_stiffness_n_m,
+            anchor_damping_n_s_m: p.anchor_damping_n_s_m,
+            x0_m: p.x0_m,
+            v0_m_s: p.v0_m_s,
+        })?;
+        Ok(Self {
+            mass,
+            hang_at_step: p.hang_at_step,
+            sleep: std::time::Duration::from_secs_f64(p.sleep_ms_per_step * 1e-3),
+        })
+    }
+}
+
+impl Module for TestMass {
+    fn inputs(&self) -> Vec<InputSpec> {
+        self.mass.inputs()
+    }
+    fn outputs(&self) -> Vec<OutputSpec> {
+        self.mass.outputs()
+    }
+    fn state_names(&self) -> Vec<String> {
+        self.mass.state_names()
+    }
+    fn initial_state(&self) -> Vec<f64> {
+        self.mass.initial_state()
+    }
+    fn output(
+        &self,
+        port: usize,
+        ctx: &Ctx,
+        x: &[f64],
+        z: &[f64],
+        u: &Inputs<'_>,
+    ) -> Result<Payload, ModuleError> {
+        self.mass.output(port, ctx, x, z, u)
+    }
+    fn derivatives(
+        &self,
+        ctx: &Ctx,
+        x: &[f64],
+        z: &[f64],
+        u: &Inputs<'_>,
+        dx: &mut [f64],
+    ) -> Result<(), ModuleError> {
+        if ctx.stage == 1 {
+            if self.hang_at_step == Some(ctx.step) {
+                loop {
+                    std::thread::sleep(std::time::Duration::from_millis(50));
+                }
+            }
+            if !self.sleep.is_zero() {
+                std::thread::sleep(self.sleep);
+            }
+        }
+        self.mass.derivatives(ctx, x, z, u, dx)
     }
 }
 
