@@ -801,6 +801,29 @@ impl Turbulence {
         c.outputs[(n - b * BLOCK) as usize]
     }
 
+    /// The variances of the six outputs (u, v, w, p, q, r) of the sampled filters in
+    /// their stationary state at sample interval `sample_s`: those of the continuous
+    /// filters (sampling keeps a stationary process's variance), so the standard's
+    /// `sigma^2` for the Dryden linear components at any interval.
+    pub fn stationary_variances(&self, sample_s: f64) -> [f64; 6] {
+        let filters = filters(&self.spec, sample_s);
+        let slots: [&[usize]; 4] = [&[0], &[1, 5], &[2, 4], &[3]];
+        let mut var = [0.0; 6];
+        for (f, s) in filters.iter().zip(slots) {
+            let n = f.n;
+            for (row, &k) in f.c.iter().zip(s) {
+                // c' L L' c = |L' c|^2.
+                var[k] = (0..n)
+                    .map(|j| {
+                        let v: f64 = (j..n).map(|i| f.stationary[i * n + j] * row[i]).sum();
+                        v * v
+                    })
+                    .sum();
+            }
+        }
+        var
+    }
+
     /// The values and their rates (per s) at `t_s`: the straight line between the
     /// samples on either side; zero before `start_s`. On a sample the rate is that of
     /// the segment after it ([`Turbulence::at_end`]: before it).

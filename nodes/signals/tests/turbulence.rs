@@ -161,6 +161,64 @@ fn a_pure_function_of_seed_and_sample_in_any_order() {
     assert_eq!(g.wind_body_m_s, [0.0; 3]);
 }
 
+/// The sampled filters' stationary variances, at sample intervals from 1 ms to 0.1 s,
+/// against the integrals of the standard's spectra (deterministic: no run). Dryden's
+/// linear components: sigma^2 to 1e-9; p: the closed form of the integral of Phi_p,
+/// sigma_w^2 0.8 (pi/(4b))^(1/3) pi^2 / (8 b L_w^(2/3)); q, r: the integral of Phi_q,
+/// Phi_r on a log grid (midpoint rule, 1e-4).
+#[test]
+fn sampled_filters_keep_the_standards_variances_at_any_interval() {
+    let src = "model = 'dryden'\nseed = 3\naltitude_m = 150.0\nairspeed_m_s = 80.0\nwingspan_m = 11.0\nintensity = 'severe'";
+    let t = Turbulence::new(spec(src));
+    let i = t.spec.intensity;
+    let (v, b) = (80.0, 11.0);
+    let integral = |c: usize| -> f64 {
+        let (lo, hi, n) = ((1e-6f64).ln(), (1e5f64).ln(), 400_000);
+        let h = (hi - lo) / n as f64;
+        (0..n)
+            .map(|k| {
+                let w = (lo + (k as f64 + 0.5) * h).exp();
+                spectrum(Model::Dryden, &i, v, b, c, w) * w * h
+            })
+            .sum()
+    };
+    let (sw, lw) = (i.sigma_m_s[2], i.scale_m[2]);
+    let var_p =
+        sw * sw * 0.8 * (PI / (4.0 * b)).powf(1.0 / 3.0) * PI * PI / (8.0 * b * lw.powf(2.0 / 3.0));
+    assert!(
+        close(integral(3), var_p, 1e-4),
+        "{} vs {var_p}",
+        integral(3)
+    );
+    let (var_q, var_r) = (integral(4), integral(5));
+    for ts in [0.001, 0.005, 0.01, 0.1] {
+        let var = t.stationary_variances(ts);
+        for (k, sk) in i.sigma_m_s.iter().enumerate() {
+            let s2 = sk * sk;
+            assert!(
+                close(var[k], s2, 1e-9),
+                "T {ts}: component {k}: {} vs {s2}",
+                var[k]
+            );
+        }
+        assert!(
+            close(var[3], var_p, 1e-9),
+            "T {ts}: p: {} vs {var_p}",
+            var[3]
+        );
+        assert!(
+            close(var[4], var_q, 1e-4),
+            "T {ts}: q: {} vs {var_q}",
+            var[4]
+        );
+        assert!(
+            close(var[5], var_r, 1e-4),
+            "T {ts}: r: {} vs {var_r}",
+            var[5]
+        );
+    }
+}
+
 // ---------------------------------------------------------------------------------
 // Welch
 
