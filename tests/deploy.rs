@@ -12,7 +12,9 @@ use std::time::Duration;
 
 fn deploy(args: &[&str]) -> Command {
     let mut c = Command::new(bin("asesim"));
-    c.arg("deploy").args(args);
+    c.arg("deploy")
+        .args(args)
+        .env(msgs::KEY_ENV, dist::TEST_KEY);
     c
 }
 
@@ -159,4 +161,77 @@ run = ["coupling"]
         );
         assert!(!r.stderr.contains("panicked"), "{what}: {}", r.stderr);
     }
+}
+
+/// The run key of a deployment: from its `key_file` (made by `asesim keygen`, mode
+/// 0600), else ASESIM_RUN_KEY; without either the deployment is refused naming
+/// `key_file` and saying how to make one.
+#[test]
+fn a_deployment_takes_its_run_key_from_key_file() {
+    use std::os::unix::fs::PermissionsExt;
+    let d = scratch("deploy-key");
+    let key = d.join("run.key");
+    let keygen = |force: bool| {
+        let mut c = Command::new(bin("asesim"));
+        c.arg("keygen").arg(&key);
+        if force {
+            c.arg("--force");
+        }
+        run_with_timeout(c, Duration::from_secs(30))
+    };
+    let r = keygen(false);
+    assert!(r.status.success(), "{}", r.stderr);
+    let text = std::fs::read_to_string(&key).unwrap();
+    assert!(msgs::RunKey::from_hex(&text).is_ok(), "{text}");
+    let mode = std::fs::metadata(&key).unwrap().permissions().mode() & 0o777;
+    assert_eq!(mode, 0o600, "{mode:o}");
+    // An existing key is kept unless --force.
+    let r = keygen(false);
+    assert!(
+        !r.status.success() && r.stderr.contains("--force"),
+        "{}",
+        r.stderr
+    );
+    assert_eq!(std::fs::read_to_string(&key).unwrap(), text);
+    assert!(keygen(true).status.success());
+    assert_ne!(std::fs::read_to_string(&key).unwrap(), text);
+
+    let base =
+        std::fs::read_to_string(root().join("configs/deploy/oscillator_peers_loopback.toml"))
+            .unwrap()
+            .replace(
+                "../scenarios/oscillator.toml",
+                &root()
+                    .join("configs/scenarios/oscillator.toml")
+                    .display()
+                    .to_string(),
+            );
+    let check = |text: &str| {
+        let f = d.join("deploy.toml");
+        std::fs::write(&f, text).unwrap();
+        let mut c = Command::new(bin("asesim"));
+        c.arg("deploy")
+            .arg(&f)
+            .arg("--check")
+            .env_remove(msgs::KEY_ENV);
+        run_with_timeout(c, Duration::from_secs(30))
+    };
+    let r = check(&base);
+    assert!(!r.status.success());
+    assert!(
+        r.stderr.contains("deploy.toml: key_file: no run key")
+            && r.stderr.contains("asesim keygen"),
+        "{}",
+        r.stderr
+    );
+    let with_key = base.replacen("\n[[host]]", "\nkey_file = \"run.key\"\n\n[[host]]", 1);
+    let r = check(&with_key);
+    assert!(r.status.success(), "{}", r.stderr);
+    std::fs::write(&key, "not a key\n").unwrap();
+    let r = check(&with_key);
+    assert!(
+        !r.status.success() && r.stderr.contains("key_file") && r.stderr.contains("64 hex digits"),
+        "{}",
+        r.stderr
+    );
 }

@@ -36,6 +36,7 @@
 //! ```
 
 mod aircraft;
+mod auth;
 mod codec;
 mod control;
 mod elastic;
@@ -45,6 +46,7 @@ mod oscillator;
 mod topics;
 
 pub use aircraft::{ControlInputs, Gust, PilotCommands, StripLoads, StripMotion};
+pub use auth::{AuthError, RunKey, KEY_ENV, KEY_LEN, SEAL_LEN};
 pub use codec::{decode, decode_stamped, encode, encode_into, CodecError, Stamped};
 pub use control::{Control, HopFigures, NodePhase, Status, WaitState};
 pub use elastic::{ElasticAcceleration, ElasticMotion};

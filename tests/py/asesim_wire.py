@@ -7,7 +7,10 @@ This module knows nothing of zenoh: it is the codec a node in another language h
 write, and nothing more.
 """
 
+import hashlib
+import hmac
 import struct
+import threading
 
 SCHEMA_VERSION = 1
 
@@ -23,6 +26,56 @@ START, GRANT, ABORT, END = range(4)
 
 class WireError(Exception):
     """A message that is not a valid envelope of this schema version."""
+
+
+# The run key (msgs `auth` docs): every message on the wire is the envelope, then a
+# u64 sequence number (strictly increasing per key), then the first 16 bytes of
+# HMAC-SHA256(key, key_expr || 0x00 || envelope || seq).
+KEY_ENV = "ASESIM_RUN_KEY"
+SEAL_LEN = 24
+
+
+class Seal:
+    """Seals what a node publishes and opens what it receives, with the run key (64
+    hex digits). Thread-safe: zenoh callbacks and the node's threads share one."""
+
+    def __init__(self, key_hex):
+        key_hex = key_hex.strip()
+        if len(key_hex) != 64:
+            raise WireError(f"a run key is 64 hex digits, got {len(key_hex)} characters")
+        self.key = bytes.fromhex(key_hex)
+        self.lock = threading.Lock()
+        self.sent = {}  # key expression -> last sequence number sent
+        self.seen = {}  # key expression -> last sequence number accepted
+        self.rejected = 0
+
+    def _tag(self, key_expr, signed):
+        return hmac.new(self.key, key_expr.encode("utf-8") + b"\x00" + signed, hashlib.sha256).digest()[:16]
+
+    def seal(self, key_expr, envelope):
+        """The wire bytes of `envelope` on `key_expr`. Call it where the message is put,
+        under the same lock, so that sequence numbers leave in order."""
+        with self.lock:
+            seq = self.sent.get(key_expr, 0) + 1
+            self.sent[key_expr] = seq
+        signed = envelope + u64(seq)
+        return signed + self._tag(key_expr, signed)
+
+    def open(self, key_expr, msg):
+        """The envelope of a sealed message, or None (counted) for a stranger's message
+        or a replay: such a message is dropped, never a reason to stop."""
+        if len(msg) >= SEAL_LEN:
+            signed, tag = msg[:-16], msg[-16:]
+            if hmac.compare_digest(self._tag(key_expr, signed), tag):
+                seq = struct.unpack("<Q", signed[-8:])[0]
+                with self.lock:
+                    last = self.seen.get(key_expr)
+                    if last is None or seq > last:
+                        self.seen[key_expr] = seq
+                        return signed[:-8]
+        with self.lock:
+            self.rejected += 1
+        return None
 
 
 class Reader:

@@ -18,6 +18,7 @@ coordinator gone, bad message), after reporting it in a Failed heartbeat.
 
 import argparse
 import json
+import os
 import queue
 import sys
 import threading
@@ -62,6 +63,15 @@ class Node:
         self.lock = threading.Lock()
         self.status = dict(phase=w.JOINING, step=0, stage=0, compute_ns=0, wait_ns=0, error=None)
         self.stop = threading.Event()
+        if args.key_file:
+            with open(args.key_file) as f:
+                key_hex = f.read()
+        elif w.KEY_ENV in os.environ:
+            key_hex = os.environ[w.KEY_ENV]
+        else:
+            raise NodeError(f"no run key: --key-file FILE or {w.KEY_ENV} (64 hex digits)")
+        self.seal = w.Seal(key_hex)
+        self.put_lock = threading.Lock()
 
         conf = zenoh.Config()
         conf.insert_json5("mode", json.dumps(args.mode))
@@ -75,7 +85,7 @@ class Node:
         # Subscribers first, then the liveliness token (whoever sees us can reach us).
         for provider in sorted({n for n, _ in self.src.values()}):
             self.keep.append(self.session.declare_subscriber(w.key(self.run, "node_data", provider), self.on_data))
-        self.keep.append(self.session.declare_subscriber(w.key(self.run, "control"), lambda s: self.events.put(("ctl", s.payload.to_bytes()))))
+        self.keep.append(self.session.declare_subscriber(w.key(self.run, "control"), self.on_control))
         self.keep.append(
             self.session.liveliness().declare_subscriber(w.key(self.run, "alive", COORDINATOR), lambda s: self.events.put(("alive", s.kind == zenoh.SampleKind.PUT)), history=True)
         )
@@ -88,15 +98,28 @@ class Node:
         self.hb = threading.Thread(target=self.heartbeat, daemon=True)
         self.hb.start()
 
+    def put(self, pub, envelope):
+        """Seals and puts under one lock: a key's sequence numbers leave in order."""
+        with self.put_lock:
+            pub.put(self.seal.seal(str(pub.key_expr), envelope))
+
+    def on_control(self, s):
+        env = self.seal.open(str(s.key_expr), s.payload.to_bytes())
+        if env is not None:
+            self.events.put(("ctl", env))
+
     def on_data(self, s):
         k = str(s.key_expr)
+        env = self.seal.open(k, s.payload.to_bytes())
+        if env is None:
+            return  # not of this run (a stranger, a replay): dropped, counted
         # asesim/{run}/data/{node}/{port}/{stage}, or .../{node}/_hello
         parts = k.split("/")
         if parts[-1] == "_hello":
             node, port = parts[-2:]
         else:
             node, port = parts[-3:-1]
-        self.events.put(("data", node, port, s.payload.to_bytes()))
+        self.events.put(("data", node, port, env))
 
     def status_bytes(self):
         with self.lock:
@@ -105,7 +128,7 @@ class Node:
 
     def publish_status(self):
         step, p = self.status_bytes()
-        self.status_pub.put(w.envelope(self.run, step, 0, w.STATUS, p))
+        self.put(self.status_pub, w.envelope(self.run, step, 0, w.STATUS, p))
 
     def heartbeat(self):
         while not self.stop.is_set():
@@ -131,7 +154,7 @@ class Node:
             if not started:
                 if now >= next_hello:
                     _, p = self.status_bytes()
-                    self.hello.put(w.envelope(self.run, 0, 0, w.STATUS, p))
+                    self.put(self.hello, w.envelope(self.run, 0, 0, w.STATUS, p))
                     next_hello = now + HELLO_S
                 if heard == expected and self.status["phase"] == w.JOINING:
                     self.set(phase=w.READY)
@@ -200,8 +223,8 @@ class Node:
                 (xa, va), (xb, vb) = u["a"], u["b"]
                 # oscillator::Coupling::output, operation for operation.
                 f_on_a = self.k * (xb - xa) + self.c * (vb - va)
-                self.out[("force_on_a", stage)].put(w.envelope(self.run, step, stage, w.FORCE_1D, w.force_1d(f_on_a)))
-                self.out[("force_on_b", stage)].put(w.envelope(self.run, step, stage, w.FORCE_1D, w.force_1d(-f_on_a)))
+                self.put(self.out[("force_on_a", stage)], w.envelope(self.run, step, stage, w.FORCE_1D, w.force_1d(f_on_a)))
+                self.put(self.out[("force_on_b", stage)], w.envelope(self.run, step, stage, w.FORCE_1D, w.force_1d(-f_on_a)))
                 if step == last_step:
                     finished = True
                     self.set(phase=w.DONE, step=step, stage=stage)
@@ -227,6 +250,7 @@ def main():
     ap.add_argument("--mode", default="peer", choices=["peer", "client"])
     ap.add_argument("--connect", action="append", default=[])
     ap.add_argument("--listen", action="append", default=[])
+    ap.add_argument("--key-file", help="the run key (64 hex digits); default: $ASESIM_RUN_KEY")
     args = ap.parse_args()
     node = None
     try:

@@ -3,6 +3,10 @@
 //! zenoh options or command prefix (`ip netns exec NS`), and comparing recordings.
 #![allow(dead_code)]
 
+/// The run key of every process a test starts by hand (a run's processes share one;
+/// `asesim run` makes its own). Public: a test is no secret.
+pub const TEST_KEY: &str = "7e577e577e577e577e577e577e577e577e577e577e577e577e577e577e577e57";
+
 use asesim_tests::{bin, read_mcap, run_with_timeout, Recording};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -74,6 +78,7 @@ impl Group {
     pub fn spawn(&mut self, name: &str, mut c: Command) {
         let log = std::fs::File::create(self.log_path(name)).unwrap();
         let child = c
+            .env(msgs::KEY_ENV, TEST_KEY)
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(log)

@@ -195,6 +195,11 @@ impl BenchArgs {
 }
 
 pub fn run(a: &BenchArgs) -> Result<()> {
+    // One run key for the whole benchmark (its coordinator runs in this process, its
+    // nodes inherit the environment), unless the caller gave one.
+    if std::env::var_os(msgs::KEY_ENV).is_none() {
+        std::env::set_var(msgs::KEY_ENV, msgs::RunKey::generate()?.to_hex());
+    }
     for f in &a.zenoh_config {
         if !f.exists() {
             bail!("--zenoh-config {}: no such file", f.display());
@@ -441,6 +446,7 @@ fn bench_variant(
     println!(
         "cpu us/st = CPU time (user + system) of every process of the run (nodes, recorder, coordinator) per step, less that of a one-step run (start, join, end); the kernel counts in 10 ms ticks, so take it from runs of 1 s or more"
     );
+    seal_cost(&results)?;
     println!(
         "deliveries per step with the earlier key layout (every port of a provider, every stage to the recorder): {old:.1} with the recorder, {old_no_rec:.1} without"
     );
@@ -531,6 +537,69 @@ fn bench_variant(
 fn deliveries_per_step(r: &CaseResult) -> f64 {
     let d: u64 = r.processes.iter().map(|p| p.deliveries + p.unused).sum();
     d as f64 / r.steps as f64
+}
+
+/// The cost of the run key's seal (msgs `auth`: HMAC-SHA256 per message, verified by
+/// every receiver): seal and open per message size, measured here, and what it comes
+/// to per step at the counts of each case (an upper bound: every message at the
+/// largest size).
+fn seal_cost(results: &[CaseResult]) -> Result<()> {
+    let key = msgs::RunKey::generate()?;
+    let k = "asesim/bench-run/data/aircraft_node/some_port/1";
+    let sizes = [64usize, 256, 1024, 2048];
+    let mut per = Vec::new();
+    for &n in &sizes {
+        let env = vec![0x5au8; n];
+        let mut buf = Vec::with_capacity(n + msgs::SEAL_LEN);
+        let reps = 20_000u32;
+        let t = Instant::now();
+        for i in 0..reps {
+            buf.clear();
+            buf.extend_from_slice(&env);
+            key.seal(k, u64::from(i) + 1, &mut buf);
+        }
+        let seal = t.elapsed().as_secs_f64() / f64::from(reps);
+        let t = Instant::now();
+        let mut ok = 0u32;
+        for _ in 0..reps {
+            ok += u32::from(key.open(k, std::hint::black_box(&buf)).is_ok());
+        }
+        let open = t.elapsed().as_secs_f64() / f64::from(reps);
+        if ok != reps {
+            bail!("the seal did not verify");
+        }
+        per.push((n, seal, open));
+    }
+    let text: Vec<String> = per
+        .iter()
+        .map(|(n, s, o)| format!("{n} B {:.2} + {:.2} us", s * 1e6, o * 1e6))
+        .collect();
+    println!(
+        "seal (run key, HMAC-SHA256) per message, seal + open: {}",
+        text.join(", ")
+    );
+    let (_, s_min, o_min) = per.first().copied().unwrap_or((0, 0.0, 0.0));
+    let (_, s_max, o_max) = per.last().copied().unwrap_or((0, 0.0, 0.0));
+    for r in results {
+        let step = median(&r.step_s).max(1e-12);
+        let pubs: u64 = r.processes.iter().map(|p| p.publications).sum();
+        let pubs = pubs as f64 / r.steps as f64;
+        let del = deliveries_per_step(r);
+        let lo = pubs * s_min + del * o_min;
+        let hi = pubs * s_max + del * o_max;
+        println!(
+            "  {} {}: {pubs:.1} publications + {del:.1} deliveries per step -> {:.1} us/step of CPU if every message is of {} B, {:.1} us if of {} B ({:.1}-{:.1} % of the step)",
+            r.placement,
+            r.transport,
+            lo * 1e6,
+            sizes[0],
+            hi * 1e6,
+            sizes[sizes.len() - 1],
+            100.0 * lo / step,
+            100.0 * hi / step
+        );
+    }
+    Ok(())
 }
 
 /// CPU seconds per step of every process of one case (median run).

@@ -53,6 +53,10 @@ pub struct Deployment {
     pub join_timeout_s: Option<f64>,
     #[serde(default)]
     pub hang_timeout_s: Option<f64>,
+    /// The run key (64 hex digits, `asesim keygen FILE`), relative to the deployment
+    /// file; every host needs a copy. Without it, ASESIM_RUN_KEY in the environment.
+    #[serde(default)]
+    pub key_file: Option<PathBuf>,
     #[serde(rename = "host")]
     pub hosts: Vec<Host>,
 }
@@ -83,10 +87,6 @@ fn peer() -> String {
     "peer".to_owned()
 }
 
-const CLOCK: &str = "clock";
-const RECORDER: &str = "recorder";
-
-impl Deployment {
 /// The largest timeout a deployment may give, s (a week: beyond it is a typo).
 pub const MAX_TIMEOUT_S: f64 = 604_800.0;
 /// The largest pace, in multiples of real time.
@@ -143,9 +143,9 @@ pub fn check_endpoint(e: &str, listening: bool) -> Result<(), String> {
     }
 }
 
-    /// Loads and checks `path` against its scenario.
-    pub fn load(path: &Path) -> Result<(Self, lockstep::Scenario)> {
-        let text = std::fs::read_to_string(path)
+const CLOCK: &str = "clock";
+const RECORDER: &str = "recorder";
+
 /// Whether `path` is a deployment file (it has `[[host]]` tables) rather than a
 /// scenario; an unreadable or malformed file is left to the scenario loader to name.
 pub fn is_deployment(path: &Path) -> bool {
@@ -156,11 +156,16 @@ pub fn is_deployment(path: &Path) -> bool {
         .is_some_and(|t| t.contains_key("host"))
 }
 
+impl Deployment {
+    /// Loads and checks `path` against its scenario.
+    pub fn load(path: &Path) -> Result<(Self, lockstep::Scenario)> {
+        let text = std::fs::read_to_string(path)
             .with_context(|| format!("cannot read {}", path.display()))?;
         let mut d: Deployment =
             toml::from_str(&text).map_err(|e| anyhow!("{}: {e}", path.display()))?;
         let dir = path.parent().unwrap_or(Path::new("."));
         d.scenario = dir.join(&d.scenario);
+        d.key_file = d.key_file.take().map(|k| dir.join(k));
         for h in &mut d.hosts {
             h.zenoh_config = h.zenoh_config.take().map(|z| dir.join(z));
         }
@@ -175,11 +180,6 @@ pub fn is_deployment(path: &Path) -> bool {
         if d.hosts.is_empty() {
             bail!("{f}: no [[host]]: expected at least one");
         }
-        let mut placed: BTreeMap<String, String> = BTreeMap::new();
-        for (i, h) in d.hosts.iter().enumerate() {
-            if !matches!(h.mode.as_str(), "peer" | "client") {
-                bail!(
-                    "{f}: host[{i}] ('{}').mode: expected \"peer\" or \"client\", got \"{}\"",
         // Every value handed on to the processes is checked here, so that a bad one
         // stops every host before anything starts (not one host failing while the
         // others wait).
@@ -225,6 +225,11 @@ pub fn is_deployment(path: &Path) -> bool {
                 zenoh::Config::from_file(z).map_err(|e| anyhow!("{field}: {e}"))?;
             }
         }
+        let mut placed: BTreeMap<String, String> = BTreeMap::new();
+        for (i, h) in d.hosts.iter().enumerate() {
+            if !matches!(h.mode.as_str(), "peer" | "client") {
+                bail!(
+                    "{f}: host[{i}] ('{}').mode: expected \"peer\" or \"client\", got \"{}\"",
                     h.name,
                     h.mode
                 );
@@ -262,6 +267,24 @@ pub fn is_deployment(path: &Path) -> bool {
         Ok((d, s))
     }
 
+    /// The run key as hex: from `key_file`, else ASESIM_RUN_KEY; the error names the
+    /// field.
+    pub fn run_key(&self, path: &Path) -> Result<String> {
+        let f = path.display();
+        let key = match &self.key_file {
+            Some(k) => zbus::wire::run_key(Some(k)).with_context(|| format!("{f}: key_file"))?,
+            None => zbus::wire::run_key(None).map_err(|_| {
+                anyhow!(
+                    "{f}: key_file: no run key: every host of a deployment needs the same key \
+                     (`asesim keygen FILE`, copied to each host, named by key_file), or {} \
+                     set on every host",
+                    msgs::KEY_ENV
+                )
+            })?,
+        };
+        Ok(key.to_hex())
+    }
+
     fn host(&self, name: &str, path: &Path) -> Result<&Host> {
         self.hosts.iter().find(|h| h.name == name).ok_or_else(|| {
             let names: Vec<_> = self.hosts.iter().map(|h| h.name.as_str()).collect();
@@ -293,6 +316,7 @@ pub struct DeployArgs {
 
 pub fn run(a: &DeployArgs) -> Result<()> {
     let (d, s) = Deployment::load(&a.deployment)?;
+    let run_key = d.run_key(&a.deployment)?;
     if a.check {
         for h in &d.hosts {
             println!(
@@ -394,7 +418,8 @@ pub fn run(a: &DeployArgs) -> Result<()> {
                 }
             };
             c.args(["--scenario", &scen, "--run-id", &run_id])
-                .args(&zenoh);
+                .args(&zenoh)
+                .env(msgs::KEY_ENV, &run_key);
             let child = crate::placement::spawn(&mut c, cpus.as_deref())
                 .with_context(|| format!("cannot start {p}"))?;
             procs.push((p.clone(), child));

@@ -165,8 +165,17 @@ pub fn distributed(l: &Launch) -> Result<Outcome> {
         }
     };
     let scen = l.scenario.display().to_string();
+    // The run key (msgs `auth` docs): the caller's if ASESIM_RUN_KEY is set (so that a
+    // node started by hand can join), else a fresh one, handed to the children in
+    // their environment, where only this user can read it.
+    let run_key = match std::env::var(msgs::KEY_ENV) {
+        Ok(k) => msgs::RunKey::from_hex(&k).with_context(|| msgs::KEY_ENV.to_owned())?,
+        Err(_) => msgs::RunKey::generate()?,
+    }
+    .to_hex();
     let common = |c: &mut Command| {
         c.args(["--scenario", &scen, "--run-id", &run_id]);
+        c.env(msgs::KEY_ENV, &run_key);
     };
     let peer = |c: &mut Command| {
         c.args(["--connect", &hub, "--listen", &listen()]);

@@ -33,9 +33,9 @@ Examples:
   asesim export recordings/oscillator.mcap --csv /tmp/osc  # one CSV per channel
   asesim plot recordings/oscillator.mcap --channel /mass_a/state:position_m --out fig.png
   asesim compare a.mcap b.mcap --tol 1e-12                 # exits non-zero above the tolerance
+  asesim recover cut.mcap --out whole.mcap                 # an indexed copy of what a killed recorder left
   asesim trim configs/trim/f16_level_150ms_3000m.toml      # steady flight of the F-16
   asesim modes configs/beams/goland_wing.toml --out /tmp/goland_modes.toml
-  asesim recover cut.mcap --out whole.mcap                 # an indexed copy of what a killed recorder left
   asesim assess recordings/oscillator.mcap --window 2..20   # frequency, damping of each mode
   asesim linearize configs/scenarios/typical_section_flutter.toml
   asesim linearize tests/configs/stability/roll_loop_two_nodes.toml --break body.controls:aileron_rad
@@ -125,21 +125,31 @@ enum Cmd {
     Plot(viz::PlotArgs),
     /// Add the Foxglove channels (3D scene, transforms, log) to a recording made without them.
     Foxglove(viz::FoxgloveArgs),
+    /// Rebuild a readable, indexed recording from the sound part of one that was cut
+    /// (its recorder killed) or damaged: what was kept and where the original stopped.
+    Recover(viz::RecoverArgs),
     /// Trim the nonlinear aircraft model (wings level, coordinated or skid turn,
     /// pull-up) and print the state, the controls and the scenario parameters.
     Trim(trim::TrimArgs),
     /// Normal modes of a beam (Euler-Bernoulli bending in two planes with St Venant
     /// torsion, lumped stores), written as modal data for the elastic node.
     Modes(modes::ModesArgs),
-    /// Rebuild a readable, indexed recording from the sound part of one that was cut
-    /// (its recorder killed) or damaged: what was kept and where the original stopped.
-    Recover(viz::RecoverArgs),
     /// A zenoh router, for runs whose processes are zenoh clients (`--mode client
     /// --connect tcp/HOST:7447`): see docs/distributed.md.
     Router(router::RouterArgs),
     /// Run this host's share of a deployment (which process runs on which host, zenoh
     /// mode and endpoints: separate from the scenario); see docs/distributed.md.
     Deploy(deploy::DeployArgs),
+    /// Write a new random run key (64 hex digits, readable by this user only) for
+    /// processes started by hand or by a deployment: `asesim keygen run.key`, then
+    /// `key_file = "run.key"` in the deployment, or `--key-file run.key` to a node.
+    Keygen {
+        /// The key file to write.
+        file: PathBuf,
+        /// Replace an existing file.
+        #[arg(long)]
+        force: bool,
+    },
     /// Flight-control laws: `asesim fcs bode` prints (and plots) the frequency
     /// response of a path of a control law.
     Fcs(fcs::FcsArgs),
@@ -182,6 +192,15 @@ fn run(cli: Cli) -> Result<()> {
                     );
                 }
             }
+            if !(hang_timeout_s.is_finite()
+                && hang_timeout_s > 0.0
+                && hang_timeout_s <= deploy::MAX_TIMEOUT_S)
+            {
+                bail!(
+                    "--hang-timeout-s must be a positive number of seconds up to {}, got {hang_timeout_s}",
+                    deploy::MAX_TIMEOUT_S
+                );
+            }
             if in_process && !colocate.is_empty() {
                 bail!("--colocate groups the processes of a distributed run; --in-process runs every node in this process");
             }
@@ -202,15 +221,6 @@ fn run(cli: Cli) -> Result<()> {
                 plan: p.plan(0),
                 placement: p.describe(),
                 colocate: launch::parse_colocate(&s, &colocate)?,
-            if !(hang_timeout_s.is_finite()
-                && hang_timeout_s > 0.0
-                && hang_timeout_s <= deploy::MAX_TIMEOUT_S)
-            {
-                bail!(
-                    "--hang-timeout-s must be a positive number of seconds up to {}, got {hang_timeout_s}",
-                    deploy::MAX_TIMEOUT_S
-                );
-            }
             };
             let o = if in_process {
                 launch::in_process(&l)?
@@ -222,6 +232,16 @@ fn run(cli: Cli) -> Result<()> {
         }
         Cmd::Check { scenarios } => {
             for p in &scenarios {
+                if deploy::is_deployment(p) {
+                    let (d, _) = deploy::Deployment::load(p)?;
+                    println!(
+                        "{}: ok (a deployment of {} on {} hosts)",
+                        p.display(),
+                        d.scenario.display(),
+                        d.hosts.len()
+                    );
+                    continue;
+                }
                 let s = lockstep::Scenario::load(p, asesim_nodes::DISCIPLINES)?;
                 println!(
                     "{}: ok ({} nodes, {} steps of {} s, {} hops per stage)",
@@ -241,25 +261,43 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Compare(a) => viz::compare(&a),
         Cmd::Plot(a) => viz::plot(&a),
         Cmd::Foxglove(a) => viz::foxglove(&a),
+        Cmd::Recover(a) => viz::recover(&a),
         Cmd::Trim(a) => trim::run(&a),
         Cmd::Modes(a) => modes::run(&a),
-                if deploy::is_deployment(p) {
-                    let (d, _) = deploy::Deployment::load(p)?;
-                    println!(
-                        "{}: ok (a deployment of {} on {} hosts)",
-                        p.display(),
-                        d.scenario.display(),
-                        d.hosts.len()
-                    );
-                    continue;
-                }
         Cmd::Router(a) => router::run(&a),
         Cmd::Deploy(a) => deploy::run(&a),
+        Cmd::Keygen { file, force } => keygen(&file, force),
         Cmd::Fcs(a) => fcs::run(&a),
         Cmd::Assess(a) => assess::run(&a),
         Cmd::Linearize(a) => linearize::run(&a),
         Cmd::Sweep(a) => sweep::run(&a),
     }
+}
+
+/// Writes a fresh run key to `file`, created with mode 0600 (never widened, and an
+/// existing file is kept unless `force`).
+fn keygen(file: &Path, force: bool) -> Result<()> {
+    use std::io::Write;
+    use std::os::unix::fs::OpenOptionsExt;
+    let key = msgs::RunKey::generate()?;
+    let mut o = std::fs::OpenOptions::new();
+    o.write(true).mode(0o600);
+    if force {
+        o.create(true).truncate(true);
+    } else {
+        o.create_new(true);
+    }
+    let mut f = o.open(file).map_err(|e| {
+        if e.kind() == std::io::ErrorKind::AlreadyExists {
+            anyhow::anyhow!("{}: exists (--force replaces it)", file.display())
+        } else {
+            anyhow::anyhow!("{}: cannot write the key: {e}", file.display())
+        }
+    })?;
+    writeln!(f, "{}", key.to_hex())
+        .map_err(|e| anyhow::anyhow!("{}: cannot write the key: {e}", file.display()))?;
+    println!("run key: {}", display(file));
+    Ok(())
 }
 
 fn display(p: &Path) -> String {
@@ -273,7 +311,6 @@ fn main() -> ExitCode {
     // children, whose ping plays a node. (A process that forwards must not run zenoh on one thread: see
     // zbus::configure_runtime.)
     let cli = Cli::parse();
-        Cmd::Recover(a) => viz::recover(&a),
     match &cli.command {
         Cmd::Bench(b) if b.plays_a_node() => zbus::configure_runtime(),
         _ => zbus::default_runtime(),

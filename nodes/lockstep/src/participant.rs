@@ -301,6 +301,21 @@ impl Participant {
         }
     }
 
+    /// The inputs of the current stage; at stages 2..4 with the step's stage-1 inputs
+    /// (complete: stage 1 ends only when every input has come) and time.
+    fn stage_inputs(&self) -> Inputs<'_> {
+        if self.stage == 1 {
+            Inputs::new(&self.inputs, &self.current)
+        } else {
+            Inputs::with_stage1(
+                &self.inputs,
+                &self.current,
+                &self.stage1,
+                stage_time(self.t0_s, self.dt_s, self.step, 0.0),
+            )
+        }
+    }
+
     fn module_err(&self, e: crate::module::ModuleError) -> RunError {
         RunError::Module {
             node: self.name.clone(),
@@ -331,7 +346,7 @@ impl Participant {
                     .iter()
                     .all(|&i| self.current[i].is_some())
                 {
-                    let u = Inputs::new(&self.inputs, &self.current);
+                    let u = self.stage_inputs();
                     let y = self
                         .module
                         .output(j, &ctx, &self.xs, &self.z, &u)
@@ -368,8 +383,8 @@ impl Participant {
             }
             let s = usize::from(self.stage - 1);
             {
-                let u = Inputs::new(&self.inputs, &self.current);
                 let mut dx = std::mem::take(&mut self.k[s]);
+                let u = self.stage_inputs();
                 let r = self
                     .module
                     .derivatives(&ctx, &self.xs, &self.z, &u, &mut dx);

@@ -2,12 +2,14 @@
 //! death and hangs, and ends it. It does not sit in the data exchange.
 
 use crate::session::{decode_for_run, Endpoint, Event, ZenohArgs, COORDINATOR, RECORDER};
+use crate::watch::{diagnose_silence, diagnose_stall, Heard};
 use anyhow::{anyhow, Result};
 use lockstep::Scenario;
-use msgs::{encode, key, Control, Envelope, HopFigures, NodePhase, Payload, Status, Topic};
+use msgs::{
+    encode, key, Control, Envelope, HopFigures, NodePhase, Payload, Status, Topic, WaitState,
+};
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
-use zenoh::Wait;
 
 /// The process a node runs in: its group's nodes joined by `+`, or its own name.
 pub fn process_label(groups: &[Vec<String>], node: &str) -> String {
@@ -157,6 +159,8 @@ struct Seen {
     status: Option<Status>,
     /// The figures of the process this participant is the first node of.
     hop: Option<HopFigures>,
+    /// What it holds and waits for (its last [`WaitState`]).
+    wait: Option<WaitState>,
     last_heard: Option<Instant>,
     alive: bool,
 }
@@ -173,6 +177,12 @@ pub fn run_coordinator(
     ep.watch_alive(None)?;
     let ctl = ep.publisher(&key(run_id, Topic::Control))?;
     ep.declare_alive()?;
+    // The coordinator's own heartbeat, with its hang timeout: nodes and the recorder
+    // give up on a coordinator silent that long (stopped, or gone with its link kept).
+    if let Some(id) = ep.identity(0) {
+        id.set_hang_timeout(opts.hang_timeout);
+    }
+    ep.start_heartbeat()?;
     let mut names: Vec<String> = scenario
         .nodes
         .iter()
@@ -189,6 +199,7 @@ pub fn run_coordinator(
                 Seen {
                     status: None,
                     hop: None,
+                    wait: None,
                     last_heard: None,
                     alive: false,
                 },
@@ -196,11 +207,10 @@ pub fn run_coordinator(
         })
         .collect();
     let send = |c: Control| -> Result<()> {
-        ctl.put(encode(&Envelope::new(run_id, 0, 0, Payload::Control(c))))
-            .wait()
+        ctl.put(&encode(&Envelope::new(run_id, 0, 0, Payload::Control(c))))
             .map_err(|e| anyhow!("coordinator: publish command: {e}"))
     };
-    let result = coordinate(&mut ep, scenario, opts, &mut seen, &send);
+    let mut result = coordinate(&mut ep, scenario, opts, &mut seen, &send);
     match &result {
         Ok(_) => {
             for _ in 0..3 {
@@ -210,30 +220,56 @@ pub fn run_coordinator(
         }
         Err(e) => {
             let reason = format!("{e:#}");
+            // Said at once; the error returned below adds where the run stopped and
+            // what the file holds, once the others have stopped.
+            eprintln!("asesim clock: aborting the run: {reason}");
             for _ in 0..3 {
                 let _ = send(Control::Abort {
                     reason: reason.clone(),
                 });
                 std::thread::sleep(Duration::from_millis(20));
             }
-            // Let the recorder finalize its file before we go.
-            if opts.recorder {
-                let deadline = Instant::now() + Duration::from_secs(3);
-                while Instant::now() < deadline {
-                    let _ = pump(&mut ep, &mut seen, Duration::from_millis(50));
-                    if let Some(s) = seen.get(RECORDER) {
-                        let finished = s.status.as_ref().is_some_and(|st| {
+            // Let the nodes stop (each sends its final status as it does) and the
+            // recorder finalize its file before we go; not for one that does not
+            // answer (dead, stopped or hung: it will not).
+            let live: Vec<String> = seen
+                .iter()
+                .filter(|(_, s)| answers(s))
+                .map(|(n, _)| n.clone())
+                .collect();
+            let deadline = Instant::now() + Duration::from_secs(3);
+            while Instant::now() < deadline {
+                let _ = pump(&mut ep, &mut seen, Duration::from_millis(20));
+                let settled = live.iter().filter_map(|n| seen.get(n)).all(|s| {
+                    !answers(s)
+                        || s.status.as_ref().is_some_and(|st| {
                             matches!(st.phase, NodePhase::Done | NodePhase::Failed)
-                        });
-                        if finished || !s.alive {
-                            break;
-                        }
-                    }
+                        })
+                });
+                if settled {
+                    break;
                 }
             }
+            // The report against the file: where the run stopped, what the file has.
+            let at = stopped_at(&seen, &live).map_or_else(String::new, |(step, stage)| {
+                format!("run stopped at step {step} stage {stage}: ")
+            });
+            let kept = seen
+                .get(RECORDER)
+                .and_then(|s| s.status.as_ref())
+                .filter(|st| matches!(st.phase, NodePhase::Done | NodePhase::Failed))
+                .map_or_else(String::new, |st| {
+                    format!("; the recording holds {} complete steps", st.step)
+                });
+            result = Err(anyhow!("{at}{reason}{kept}"));
         }
     }
     ep.close();
+    if result.is_err() {
+        // No graceful close after a failure (see `run_nodes`): it could wait out TCP's
+        // 10 s linger on a link to a stopped process.
+        std::mem::forget(ep);
+    }
     result
 }
 
@@ -250,6 +286,11 @@ fn pump(ep: &mut Endpoint, seen: &mut BTreeMap<String, Seen>, timeout: Duration)
                         if let Some(s) = seen.get_mut(&st.node) {
                             s.last_heard = Some(Instant::now());
                             s.status = Some(st);
+                        }
+                    }
+                    Ok(Payload::WaitState(w)) => {
+                        if let Some(s) = seen.get_mut(&w.node) {
+                            s.wait = Some(w);
                         }
                     }
                     Ok(Payload::HopFigures(f)) => {
@@ -306,6 +347,65 @@ fn phase(s: &Seen) -> Option<NodePhase> {
     s.status.as_ref().map(|st| st.phase)
 }
 
+/// Whether participant `s` answers: its token is there and its heartbeat is fresh
+/// (three periods).
+fn answers(s: &Seen) -> bool {
+    s.alive
+        && s.last_heard
+            .is_some_and(|h| h.elapsed() <= 3 * crate::session::HEARTBEAT)
+}
+
+/// The step and stage the run stopped at, once the nodes `live` (those that answered
+/// at the abort) have stopped: the earliest of their final positions (each sends its
+/// status as it stops; the dead or hung node sent nothing past it). Every step
+/// before it is complete.
+fn stopped_at(seen: &BTreeMap<String, Seen>, live: &[String]) -> Option<(u64, u8)> {
+    live.iter()
+        .filter(|n| !n.starts_with('_'))
+        .filter_map(|n| seen.get(n)?.status.as_ref().map(|st| (st.step, st.stage)))
+        .min()
+}
+
+/// The error for participant `n`, whose heartbeat stopped: where the run stands and
+/// what the others say about it.
+fn silent(
+    scenario: &Scenario,
+    seen: &BTreeMap<String, Seen>,
+    n: &str,
+    now: Instant,
+) -> anyhow::Error {
+    let quiet = seen
+        .get(n)
+        .and_then(|s| s.last_heard)
+        .map_or(0.0, |h| now.duration_since(h).as_secs_f64());
+    let heard: Vec<Heard<'_>> = seen
+        .iter()
+        .filter(|(m, _)| !m.starts_with('_'))
+        .map(|(m, s)| Heard {
+            name: m,
+            wait: s.wait.as_ref(),
+            done: phase(s) == Some(NodePhase::Done),
+        })
+        .collect();
+    let info = scenario.node(n);
+    let inputs: Vec<(String, String)> = info.map_or_else(Vec::new, |i| {
+        i.sources
+            .iter()
+            .map(|s| (s.node.clone(), s.port.clone()))
+            .collect()
+    });
+    let outputs: Vec<(String, Vec<usize>)> = info.map_or_else(Vec::new, |i| {
+        i.outputs
+            .iter()
+            .map(|o| (o.name.clone(), o.feedthrough.clone()))
+            .collect()
+    });
+    anyhow!(
+        "node '{n}' stopped answering: no heartbeat for {quiet:.1} s{}",
+        diagnose_silence(n, &inputs, &outputs, &heard)
+    )
+}
+
 fn coordinate(
     ep: &mut Endpoint,
     scenario: &Scenario,
@@ -334,6 +434,18 @@ fn coordinate(
                     .as_ref()
                     .and_then(|x| x.error.clone())
                     .unwrap_or_default()
+            ));
+        }
+        // One that was there and went (its token dropped, or silent for the hang
+        // timeout) will not come back: waiting for the join timeout would only hide it.
+        let now = Instant::now();
+        if let Some((n, s)) = seen.iter().find(|(_, s)| {
+            s.last_heard
+                .is_some_and(|h| !s.alive || now.duration_since(h) > opts.hang_timeout)
+        }) {
+            return Err(anyhow!(
+                "node '{n}' {} while nodes were joining",
+                if s.alive { "stopped answering" } else { "died" }
             ));
         }
         if seen
@@ -396,6 +508,8 @@ fn coordinate(
     })?;
     let mut last_start = Instant::now();
     let mut all_running = false;
+    let mut last_fp = Vec::new();
+    let mut last_progress = Instant::now();
     let progress = crate::progress::RunProgress::new(last_step, dt);
     loop {
         let slowest = seen
@@ -456,6 +570,7 @@ fn coordinate(
                 }
             }
         }
+        let mut died = None;
         for (n, s) in seen.iter() {
             let st = s.status.as_ref();
             if let Some(st) = st.filter(|st| st.phase == NodePhase::Failed) {
@@ -466,21 +581,67 @@ fn coordinate(
                 ));
             }
             let done = st.is_some_and(|st| st.phase == NodePhase::Done);
-            let at = st
-                .map(|st| format!("step {} stage {}", st.step, st.stage))
-                .unwrap_or_default();
             if !s.alive && !done {
-                return Err(anyhow!(
-                    "node '{n}' died at {at} (its liveliness token was dropped: the process exited or its link is gone)"
-                ));
+                died = Some(n.clone());
+                break;
             }
             if let Some(h) = s.last_heard {
                 if now.duration_since(h) > opts.hang_timeout && !done {
-                    return Err(anyhow!(
-                        "node '{n}' stopped answering at {at}: no heartbeat for {:.1} s",
-                        now.duration_since(h).as_secs_f64()
-                    ));
+                    return Err(silent(scenario, seen, n, now));
                 }
+            }
+        }
+        if let Some(n) = died {
+            return Err(anyhow!(
+                "node '{n}' died (its liveliness token was dropped: the process exited or its link is gone)"
+            ));
+        }
+        // Progress: a change of any participant's step, stage or phase. The run is
+        // stalled when none came for the hang timeout while some unfinished node may
+        // go on (the grant allows it); every heartbeat fresh (a silent one is caught
+        // above) means a node computes for ever or a message never came.
+        let fp: Vec<(u64, u8, Option<NodePhase>)> = seen
+            .values()
+            .map(|s| {
+                s.status
+                    .as_ref()
+                    .map_or((0, 0, None), |st| (st.step, st.stage, Some(st.phase)))
+            })
+            .collect();
+        if fp != last_fp {
+            last_fp = fp;
+            last_progress = now;
+        } else if all_running && now.duration_since(last_progress) > opts.hang_timeout {
+            let may_go_on = seen
+                .iter()
+                .filter(|(n, _)| !n.starts_with('_'))
+                .any(|(_, s)| {
+                    s.status
+                        .as_ref()
+                        .is_some_and(|st| st.phase != NodePhase::Done && st.step <= last_grant)
+                });
+            if may_go_on {
+                let stalled = now.duration_since(last_progress).as_secs_f64();
+                // A node silent for 3 heartbeats is the one (its zenoh thread computes
+                // or its process is stopped); its silence would be caught soon anyway.
+                let quiet = seen.iter().find(|(_, s)| {
+                    s.last_heard
+                        .is_some_and(|h| now.duration_since(h) > 3 * crate::session::HEARTBEAT)
+                        && phase(s) != Some(NodePhase::Done)
+                });
+                if let Some((n, _)) = quiet {
+                    return Err(silent(scenario, seen, n, now));
+                }
+                let heard: Vec<Heard<'_>> = seen
+                    .iter()
+                    .filter(|(n, _)| !n.starts_with('_'))
+                    .map(|(n, s)| Heard {
+                        name: n,
+                        wait: s.wait.as_ref(),
+                        done: phase(s) == Some(NodePhase::Done),
+                    })
+                    .collect();
+                return Err(anyhow!("{}", diagnose_stall(&heard, stalled)));
             }
         }
         if seen.values().all(|s| phase(s) == Some(NodePhase::Done)) {

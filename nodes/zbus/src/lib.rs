@@ -13,15 +13,22 @@
 //!    run); nodes exchange stage outputs directly, peer to peer; the coordinator only
 //!    paces (real-time grants) and watches liveliness and heartbeats;
 //! 4. a node that dies (its token drops) or hangs (its heartbeat stops for
-//!    `hang_timeout`) makes the coordinator abort the run naming it; every process then
+//!    `hang_timeout`), or a run that makes no progress for `hang_timeout` while every
+//!    heartbeat comes (a node computing for ever, a message that never came: each
+//!    node's `WaitState` says what it holds and lacks), makes the coordinator abort the
+//!    run naming the node (docs/distributed.md states the rule); every process then
 //!    exits non-zero and the recorder finalizes its file with every completed step.
+//!    Nodes and the recorder give up on a coordinator whose heartbeat is silent as long.
 //!
 //! # The node protocol, for a node written in another language
 //!
 //! A node is any process that does the following over zenoh (peer or client mode);
 //! `tests/py/coupling_node.py` is a complete one in Python. Keys come from
 //! `msgs::key` (table in the msgs `topics` docs); every message is an envelope in the
-//! layout of the msgs crate docs (schema version 1), with `run_id` the run's id.
+//! layout of the msgs crate docs (schema version 1), with `run_id` the run's id,
+//! sealed with the run key (msgs `auth` docs: a sequence number and an HMAC-SHA256
+//! tag appended; the key from `--key-file` or `ASESIM_RUN_KEY`). Verify every message
+//! received before decoding it and drop what fails (a stranger's, or a replay).
 //!
 //! | what | key | payload | envelope stamp | when |
 //! |---|---|---|---|---|
@@ -34,6 +41,7 @@
 //! | hello | `asesim/{run}/data/{node}/_hello` | `Status` | (0, 0) | every 50 ms until the run starts |
 //! | outputs | `asesim/{run}/data/{node}/{port}/{stage}` | the port's type | (step, stage) | as the lockstep makes them |
 //! | figures (optional) | `asesim/{run}/status/{node}` | `HopFigures` | (step, 0) | once, before its last `Done` |
+//! | wait state (optional) | `asesim/{run}/status/{node}` | `WaitState` (what it holds and lacks) | (step, 0) | after each heartbeat; without it the coordinator watches the node by silence alone |
 //!
 //! The stage is the last chunk of a data key so that a reader subscribes to the stages
 //! it uses and zenoh delivers nothing else: the recorder takes stage 1 only. Subscribing
@@ -92,6 +100,8 @@ mod node;
 pub mod progress;
 mod record;
 mod session;
+mod watch;
+pub mod wire;
 
 pub use coordinator::{
     describe_processes, process_label, processes_of, run_coordinator, split_nodes,

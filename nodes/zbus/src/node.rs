@@ -23,6 +23,8 @@
 //! the same bits whichever grouping runs it.
 
 use crate::session::{decode_control, Endpoint, Event, Hello, Identity, ZenohArgs, COORDINATOR};
+use crate::watch::CoordinatorWatch;
+use crate::wire::SealedPublisher;
 use anyhow::{anyhow, bail, Result};
 use lockstep::{Outgoing, Participant, Progress, Scenario};
 use msgs::{decode_stamped, encode_into, key, Control, HopFigures, NodePhase, Payload, Topic};
@@ -31,8 +33,6 @@ use std::sync::atomic::Ordering;
 use std::sync::mpsc::Sender;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
-use zenoh::pubsub::Publisher;
-use zenoh::Wait;
 
 /// Options of a node process.
 #[derive(Debug, Clone, Default)]
@@ -135,6 +135,13 @@ pub fn run_nodes(
         let Some(ident) = ep.identity(mi).cloned() else {
             bail!("node '{name}': no identity");
         };
+        ident.set_port_labels(
+            info.sources
+                .iter()
+                .map(|s| format!("{}/{}", s.node, s.port))
+                .collect(),
+            info.outputs.iter().map(|o| o.name.clone()).collect(),
+        );
         members.push(Member {
             part,
             pubs,
@@ -179,8 +186,8 @@ pub fn run_nodes(
         failure: None,
         wake: ep.sender(),
         out: Vec::new(),
-        buf: Vec::new(),
         hop_timing: opts.hop_timing,
+        drop: test_drop()?,
         fig: Figures::default(),
         t_start: None,
         t_end: None,
@@ -192,14 +199,13 @@ pub fn run_nodes(
     for ((node, port), route) in external {
         let core = Arc::clone(&core);
         let what = format!("message on {node}/{port}");
-        let callback = Arc::new(move |s: zenoh::sample::Sample| {
+        let callback = Arc::new(move |bytes: &[u8], s: &zenoh::sample::Sample| {
             let sent_ns = s.attachment().and_then(|a| {
                 let b = a.to_bytes();
                 <[u8; 8]>::try_from(&b[..]).ok().map(u64::from_le_bytes)
             });
-            let bytes = s.payload().to_bytes();
             if let Ok(mut c) = core.lock() {
-                c.on_data(&route, &bytes, sent_ns, &what);
+                c.on_data(&route, bytes, sent_ns, &what);
             }
         });
         // One subscriber per stage key rather than one on `.../{port}/*`: zenoh keeps
@@ -216,11 +222,12 @@ pub fn run_nodes(
                 },
             );
             let cb = Arc::clone(&callback);
-            ep.subscribe_callback(&k, move |s| cb(s))?;
+            ep.subscribe_callback(&k, move |b, s| cb(b, s))?;
         }
     }
     ep.subscribe_control()?;
     ep.watch_alive(Some(COORDINATOR))?;
+    let mut watch = CoordinatorWatch::subscribe(&mut ep)?;
     let mut hello = Hello::new(&ep, providers)?;
     ep.declare_alive()?;
     ep.start_heartbeat()?;
@@ -228,15 +235,26 @@ pub fn run_nodes(
     // With [run.stop_on_divergence] the coordinator may end the run before the last
     // step (the recorder found it diverging): that end is a clean one.
     let may_end_early = run.stop_on_divergence.is_some();
-    let result = serve(&mut ep, &core, &mut hello, may_end_early);
+    let result = serve(&mut ep, &core, &mut hello, may_end_early, &mut watch);
     if let Err(e) = &result {
         let msg = format!("{e:#}");
+        // No computing past this point (the callbacks stop at a failure), so that the
+        // position this report carries is where the node stopped.
+        if let Ok(mut c) = core.lock() {
+            c.failure.get_or_insert_with(|| msg.clone());
+        }
         for id in ep.identities() {
             id.set_phase(NodePhase::Failed, Some(msg.clone()));
         }
         let _ = ep.publish_status_now();
         // Give the failure report a moment to leave before the session closes.
         std::thread::sleep(Duration::from_millis(100));
+        ep.close();
+        // No graceful close of the session after a failure: it would wait for every
+        // link to drain, up to TCP's 10 s linger on a link to a stopped peer (SIGSTOP
+        // of a node this one sends to). The process exits next; the kernel closes.
+        std::mem::forget(ep);
+        return result;
     }
     ep.close();
     result
@@ -246,7 +264,7 @@ pub fn run_nodes(
 struct Member {
     part: Participant,
     /// pubs[output][stage - 1]: the stage is the last chunk of the key.
-    pubs: Vec<[Publisher<'static>; 4]>,
+    pubs: Vec<[SealedPublisher; 4]>,
     /// internal[output] = the (member, input) pairs in this process that read it.
     internal: Vec<Vec<(usize, usize)>>,
     ident: Arc<Identity>,
@@ -274,10 +292,11 @@ struct Core {
     started: bool,
     failure: Option<String>,
     wake: Sender<Event>,
-    /// Scratch: a participant's outgoing messages, and the encoding buffer.
+    /// Scratch: a participant's outgoing messages.
     out: Vec<Outgoing>,
-    buf: Vec<u8>,
     hop_timing: bool,
+    /// A test aid ([`test_drop`]): the one publication to leave out.
+    drop: Option<(String, String, u64, u8)>,
     fig: Figures,
     t_start: Option<Instant>,
     t_end: Option<Instant>,
@@ -342,9 +361,33 @@ impl Core {
         }
     }
 
+    /// [`Core::advance`], marked as computing for the heartbeats (the coordinator's
+    /// progress watch tells a node that computes for ever from one that waits).
+    fn pump(&mut self) -> Result<()> {
+        for m in &self.members {
+            m.ident.set_busy(true);
+        }
+        let r = self.advance();
+        for m in &self.members {
+            m.ident.set_busy(false);
+        }
+        r
+    }
+
+    /// Whether output `o` of member `i` is the publication [`test_drop`] names.
+    fn dropped(&self, i: usize, o: &Outgoing) -> bool {
+        self.drop.as_ref().is_some_and(|(node, port, step, stage)| {
+            let m = &self.members[i].part;
+            m.name() == node
+                && m.outputs().get(o.port).is_some_and(|p| &p.name == port)
+                && o.step == *step
+                && o.stage == *stage
+        })
+    }
+
     /// Advances every member as far as its inputs allow, routing outputs to the
     /// members that read them and publishing each on zenoh, until none moves.
-    fn pump(&mut self) -> Result<()> {
+    fn advance(&mut self) -> Result<()> {
         let t = Instant::now();
         let mut publish = Duration::ZERO;
         let n = self.members.len();
@@ -384,7 +427,9 @@ impl Core {
                     moved = true;
                 }
                 for o in out.drain(..) {
-                    publish += self.publish(i, &o)?;
+                    if !self.dropped(i, &o) {
+                        publish += self.publish(i, &o)?;
+                    }
                     let readers = self.members[i].internal[o.port].len();
                     for t in 0..readers {
                         let (mi, ii) = self.members[i].internal[o.port][t];
@@ -408,6 +453,8 @@ impl Core {
                 let m = &mut self.members[i];
                 let (step, stage) = m.part.position();
                 m.ident.set_position(step, stage);
+                m.ident.set_missing(m.part.missing_mask());
+                m.ident.set_sent(m.part.published_mask());
                 if progress == Progress::Finished && !m.finished {
                     m.finished = true;
                     moved = true;
@@ -434,7 +481,6 @@ impl Core {
 
     /// Encodes and publishes one output; returns the time spent in zenoh's `put`.
     fn publish(&mut self, member: usize, o: &Outgoing) -> Result<Duration> {
-        encode_into(&self.run, o.step, o.stage, &o.payload, &mut self.buf);
         let m = &self.members[member];
         let Some(p) = m
             .pubs
@@ -449,15 +495,14 @@ impl Core {
             );
         };
         let t = Instant::now();
-        // zenoh takes the bytes by value: one allocation per publication, the buffer
-        // handed over (the encoding itself reuses `buf`).
-        let put = p.put(self.buf.as_slice());
-        let put = if self.hop_timing {
-            put.attachment(now_ns().to_le_bytes().to_vec())
-        } else {
-            put
-        };
-        put.wait().map_err(|e| {
+        let run = &self.run;
+        let attachment = self.hop_timing.then(|| now_ns().to_le_bytes().to_vec());
+        // Encoded into the publisher's own buffer, sealed, handed to zenoh.
+        p.put_with(
+            |buf| encode_into(run, o.step, o.stage, &o.payload, buf),
+            attachment,
+        )
+        .map_err(|e| {
             anyhow!(
                 "{}: publish output {}: {e}",
                 m.part.name(),
@@ -498,11 +543,36 @@ impl Core {
     }
 }
 
+/// `ASESIM_TEST_DROP_OUTPUT=node/port@step.stage`, a test aid: this process leaves
+/// out that one publication (a message lost on purpose, for the coordinator's progress
+/// watch to name). Unset in every real run.
+fn test_drop() -> Result<Option<(String, String, u64, u8)>> {
+    const VAR: &str = "ASESIM_TEST_DROP_OUTPUT";
+    let Ok(v) = std::env::var(VAR) else {
+        return Ok(None);
+    };
+    let parsed = v.split_once('@').and_then(|(np, at)| {
+        let (node, port) = np.split_once('/')?;
+        let (step, stage) = at.split_once('.')?;
+        Some((
+            node.to_owned(),
+            port.to_owned(),
+            step.parse().ok()?,
+            stage.parse().ok()?,
+        ))
+    });
+    match parsed {
+        Some(d) => Ok(Some(d)),
+        None => bail!("{VAR}={v}: expected node/port@step.stage"),
+    }
+}
+
 fn serve(
     ep: &mut Endpoint,
     core: &Mutex<Core>,
     hello: &mut Hello,
     may_end_early: bool,
+    watch: &mut CoordinatorWatch,
 ) -> Result<()> {
     let run = ep.run_id.clone();
     let lock = || core.lock().map_err(|_| anyhow!("node state poisoned"));
@@ -512,6 +582,7 @@ fn serve(
         if ep.signalled.load(Ordering::Relaxed) {
             bail!("stopped by a signal");
         }
+        watch.check(ep.identities().iter().any(|i| i.busy()))?;
         if !started {
             hello.tick(ep)?;
             if hello.complete() && ep.status().phase == NodePhase::Joining {

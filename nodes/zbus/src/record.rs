@@ -43,6 +43,7 @@ pub fn run_recorder(
     // Every participant's token: the coordinator's (the run is over when it goes) and
     // the nodes' (a node lost mid-run goes into the log).
     ep.watch_alive(None)?;
+    let mut watch = crate::watch::CoordinatorWatch::subscribe(&mut ep)?;
     let nodes: BTreeSet<String> = scenario
         .nodes
         .iter()
@@ -63,7 +64,15 @@ pub fn run_recorder(
         transit_ns: 0,
         timed_deliveries: 0,
     };
-    let result = serve(&mut ep, &mut rec, &mut hello, run_id, scenario, &mut counts);
+    let result = serve(
+        &mut ep,
+        &mut rec,
+        &mut hello,
+        run_id,
+        scenario,
+        &mut counts,
+        &mut watch,
+    );
     let ending = match &result {
         Ok(()) => Ending::Complete,
         Err(e) => Ending::Aborted(format!("{e:#}")),
@@ -100,6 +109,11 @@ pub fn run_recorder(
         std::thread::sleep(Duration::from_millis(100));
     }
     ep.close();
+    if result.is_err() {
+        // No graceful close after a failure (see `run_nodes`): it could wait out TCP's
+        // 10 s linger on a link to a stopped process.
+        std::mem::forget(ep);
+    }
     fin?;
     result
 }
@@ -175,13 +189,24 @@ fn serve(
     run: &str,
     scenario: &Scenario,
     counts: &mut HopFigures,
+    watch: &mut crate::watch::CoordinatorWatch,
 ) -> Result<()> {
     let mut started = false;
+    let mut abort: Option<(String, Instant)> = None;
     let mut t_start: Option<Instant> = None;
     let mut coordinator_seen = false;
     loop {
         if ep.signalled.load(Ordering::Relaxed) {
             bail!("recorder stopped by a signal");
+        }
+        // Its callbacks run on zenoh's own threads: its work never delays them.
+        watch.check(false)?;
+        // Aborted: what the nodes sent before they stopped may still be on its way
+        // (the abort came by another link); take it in for a moment, then stop.
+        if let Some((reason, t)) = &abort {
+            if t.elapsed() > Duration::from_millis(150) {
+                bail!("run aborted: {reason}");
+            }
         }
         if !started {
             hello.tick(ep)?;
@@ -228,7 +253,9 @@ fn serve(
                             ep.publish_status_now()?;
                         }
                     }
-                    Control::Abort { reason } => bail!("run aborted: {reason}"),
+                    Control::Abort { reason } => {
+                        abort.get_or_insert((reason, Instant::now()));
+                    }
                     Control::End => {
                         bail!("the coordinator ended the run before the recording was complete")
                     }

@@ -2,13 +2,14 @@
 //! participant process shares: the event channel, the heartbeat thread, the hello
 //! handshake and the coordinator's liveliness.
 
+use crate::wire::{run_key, SealedPublisher, Wire};
 use anyhow::{anyhow, bail, Context, Result};
-use msgs::{decode, encode, key, Control, Envelope, NodePhase, Payload, Status, Topic};
+use msgs::{decode, encode, key, Control, Envelope, NodePhase, Payload, Status, Topic, WaitState};
 use std::collections::BTreeSet;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicU8, Ordering};
 use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, OnceLock};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 use zenoh::qos::CongestionControl;
@@ -43,6 +44,11 @@ pub struct ZenohArgs {
     /// endpoints and works where multicast does not).
     #[arg(long)]
     pub multicast_scouting: bool,
+    /// The run key, a file of 64 hex digits (`asesim keygen FILE`); without it, the
+    /// environment variable ASESIM_RUN_KEY. Every message of a run is sealed with it
+    /// (msgs `auth` docs); `asesim run` and `asesim deploy` give their processes one.
+    #[arg(long, value_name = "FILE")]
+    pub key_file: Option<PathBuf>,
 }
 
 impl ZenohArgs {
@@ -191,8 +197,25 @@ pub struct Identity {
     stage: AtomicU8,
     compute_ns: AtomicU64,
     wait_ns: AtomicU64,
-    publisher: zenoh::pubsub::Publisher<'static>,
+    /// When the current computation began ([`clock_ns`] + 1), 0 when not computing.
+    busy_since: AtomicU64,
+    /// The inputs of the current stage not yet received (bit i: input i).
+    missing: AtomicU64,
+    /// Each input as `sender/port`, for [`WaitState::missing`].
+    inputs: OnceLock<Vec<String>>,
+    /// The outputs published at the current stage (bit j: output j), and their names.
+    sent: AtomicU64,
+    outputs: OnceLock<Vec<String>>,
+    /// The coordinator's hang timeout, ns (in its [`WaitState`]; 0 for a node).
+    hang_timeout_ns: AtomicU64,
+    publisher: SealedPublisher,
     run_id: String,
+}
+
+/// Nanoseconds on this process's monotonic clock (from its first use).
+pub fn clock_ns() -> u64 {
+    static EPOCH: OnceLock<Instant> = OnceLock::new();
+    EPOCH.get_or_init(Instant::now).elapsed().as_nanos() as u64
 }
 
 impl Identity {
@@ -205,6 +228,73 @@ impl Identity {
     pub fn set_times(&self, compute_ns: u64, wait_ns: u64) {
         self.compute_ns.store(compute_ns, Ordering::Relaxed);
         self.wait_ns.store(wait_ns, Ordering::Relaxed);
+    }
+
+    /// Marks the start (`true`) or the end of a computation: a heartbeat then says
+    /// how long it has run. Two relaxed stores per callback.
+    pub fn set_busy(&self, busy: bool) {
+        let v = if busy { clock_ns() + 1 } else { 0 };
+        self.busy_since.store(v, Ordering::Relaxed);
+    }
+
+    /// Whether a computation is under way.
+    pub fn busy(&self) -> bool {
+        self.busy_since.load(Ordering::Relaxed) != 0
+    }
+
+    /// The inputs of the current stage not yet received, as a mask
+    /// (`Participant::missing_mask`).
+    pub fn set_missing(&self, mask: u64) {
+        self.missing.store(mask, Ordering::Relaxed);
+    }
+
+    /// Names the inputs (`sender/port` each, in input order) and the output ports,
+    /// once.
+    pub fn set_port_labels(&self, inputs: Vec<String>, outputs: Vec<String>) {
+        let _ = self.inputs.set(inputs);
+        let _ = self.outputs.set(outputs);
+    }
+
+    /// The outputs published at the current stage, as a mask
+    /// (`Participant::published_mask`).
+    pub fn set_sent(&self, mask: u64) {
+        self.sent.store(mask, Ordering::Relaxed);
+    }
+
+    /// The hang timeout announced in this participant's [`WaitState`] (the
+    /// coordinator's).
+    pub fn set_hang_timeout(&self, t: Duration) {
+        self.hang_timeout_ns
+            .store(t.as_nanos() as u64, Ordering::Relaxed);
+    }
+
+    /// What it holds and waits for now.
+    pub fn wait_state(&self) -> WaitState {
+        let since = self.busy_since.load(Ordering::Relaxed);
+        let named = |labels: &OnceLock<Vec<String>>, mask: u64| {
+            labels.get().map_or_else(Vec::new, |l| {
+                l.iter()
+                    .enumerate()
+                    .filter(|(i, _)| *i < 64 && mask & (1u64 << i) != 0)
+                    .map(|(_, n)| n.clone())
+                    .collect()
+            })
+        };
+        let missing = named(&self.inputs, self.missing.load(Ordering::Relaxed));
+        let sent = named(&self.outputs, self.sent.load(Ordering::Relaxed));
+        WaitState {
+            node: self.name.clone(),
+            step: self.step.load(Ordering::Relaxed),
+            stage: self.stage.load(Ordering::Relaxed),
+            computing_ns: if since == 0 {
+                0
+            } else {
+                clock_ns().saturating_sub(since - 1).max(1)
+            },
+            missing,
+            sent,
+            hang_timeout_ns: self.hang_timeout_ns.load(Ordering::Relaxed),
+        }
     }
 
     pub fn set_phase(&self, phase: NodePhase, error: Option<String>) {
@@ -234,13 +324,12 @@ impl Identity {
     pub fn publish(&self) -> Result<()> {
         let s = self.status();
         self.publisher
-            .put(encode(&Envelope::new(
+            .put(&encode(&Envelope::new(
                 &self.run_id,
                 s.step,
                 0,
                 Payload::Status(s),
             )))
-            .wait()
             .map_err(|e| anyhow!("{}: publish status: {e}", self.name))
     }
 
@@ -249,8 +338,7 @@ impl Identity {
     pub fn publish_payload(&self, p: Payload) -> Result<()> {
         let step = self.step.load(Ordering::Relaxed);
         self.publisher
-            .put(encode(&Envelope::new(&self.run_id, step, 0, p)))
-            .wait()
+            .put(&encode(&Envelope::new(&self.run_id, step, 0, p)))
             .map_err(|e| anyhow!("{}: publish on the status key: {e}", self.name))
     }
 }
@@ -263,6 +351,8 @@ pub struct Endpoint {
     pub name: String,
     pub rx: Receiver<Event>,
     tx: Sender<Event>,
+    /// The run key: seals what this process publishes, verifies what it receives.
+    pub wire: Arc<Wire>,
     identities: Vec<Arc<Identity>>,
     stop: Arc<AtomicBool>,
     heartbeat: Option<JoinHandle<()>>,
@@ -283,6 +373,7 @@ impl std::fmt::Debug for Endpoint {
 impl Endpoint {
     /// Opens a session for participant `name` of run `run_id`.
     pub fn open(z: &ZenohArgs, run_id: &str, name: &str) -> Result<Self> {
+        let wire = Arc::new(Wire::new(run_key(z.key_file.as_deref())?, name));
         let session = z.open()?;
         let (tx, rx) = channel();
         let signalled = Arc::new(AtomicBool::new(false));
@@ -296,6 +387,7 @@ impl Endpoint {
             name: name.to_owned(),
             rx,
             tx,
+            wire,
             identities: Vec::new(),
             stop: Arc::new(AtomicBool::new(false)),
             heartbeat: None,
@@ -317,6 +409,12 @@ impl Endpoint {
             stage: AtomicU8::new(0),
             compute_ns: AtomicU64::new(0),
             wait_ns: AtomicU64::new(0),
+            busy_since: AtomicU64::new(0),
+            missing: AtomicU64::new(0),
+            inputs: OnceLock::new(),
+            sent: AtomicU64::new(0),
+            outputs: OnceLock::new(),
+            hang_timeout_ns: AtomicU64::new(0),
             publisher,
             run_id: self.run_id.clone(),
         }));
@@ -369,18 +467,24 @@ impl Endpoint {
     fn subscribe_data(&mut self, k: &str) -> Result<()> {
         let tx = self.tx.clone();
         let run = self.run_id.clone();
+        let wire = Arc::clone(&self.wire);
         let sub = self
             .session
             .declare_subscriber(k)
             .callback(move |s| {
-                if let Some((node, port)) = data_key(&run, s.key_expr().as_str()) {
+                let ke = s.key_expr().as_str();
+                let bytes = s.payload().to_bytes();
+                let Some(env) = wire.open(ke, &bytes) else {
+                    return;
+                };
+                if let Some((node, port)) = data_key(&run, ke) {
                     let ev = if port == HELLO_PORT {
                         Event::Hello(node)
                     } else {
                         Event::Data {
                             node,
                             port,
-                            bytes: s.payload().to_bytes().into_owned(),
+                            bytes: env.to_vec(),
                         }
                     };
                     let _ = tx.send(ev);
@@ -397,11 +501,17 @@ impl Endpoint {
         let tx = self.tx.clone();
         let name = node.to_owned();
         let k = key(&self.run_id, Topic::Hello { node });
+        let wire = Arc::clone(&self.wire);
         let sub = self
             .session
             .declare_subscriber(&k)
-            .callback(move |_| {
-                let _ = tx.send(Event::Hello(name.clone()));
+            .callback(move |s| {
+                if wire
+                    .open(s.key_expr().as_str(), &s.payload().to_bytes())
+                    .is_some()
+                {
+                    let _ = tx.send(Event::Hello(name.clone()));
+                }
             })
             .wait()
             .map_err(|e| self.zerr(&format!("subscribe to {k}"), e))?;
@@ -410,16 +520,23 @@ impl Endpoint {
     }
 
     /// Subscribes to key `k` with `callback` run in zenoh's receive task (the hot path
-    /// of a node: no hand-off to another thread).
+    /// of a node: no hand-off to another thread), given each verified envelope and the
+    /// sample (for its attachment).
     pub fn subscribe_callback(
         &mut self,
         k: &str,
-        callback: impl Fn(zenoh::sample::Sample) + Send + Sync + 'static,
+        callback: impl Fn(&[u8], &zenoh::sample::Sample) + Send + Sync + 'static,
     ) -> Result<()> {
+        let wire = Arc::clone(&self.wire);
         let sub = self
             .session
             .declare_subscriber(k.to_owned())
-            .callback(callback)
+            .callback(move |s| {
+                let bytes = s.payload().to_bytes();
+                if let Some(env) = wire.open(s.key_expr().as_str(), &bytes) {
+                    callback(env, &s);
+                }
+            })
             .wait()
             .map_err(|e| self.zerr(&format!("subscribe to {k}"), e))?;
         self.keep.push(Box::new(sub));
@@ -429,11 +546,15 @@ impl Endpoint {
     pub fn subscribe_control(&mut self) -> Result<()> {
         let tx = self.tx.clone();
         let k = key(&self.run_id, Topic::Control);
+        let wire = Arc::clone(&self.wire);
         let sub = self
             .session
             .declare_subscriber(&k)
             .callback(move |s| {
-                let _ = tx.send(Event::Control(s.payload().to_bytes().into_owned()));
+                let bytes = s.payload().to_bytes();
+                if let Some(env) = wire.open(s.key_expr().as_str(), &bytes) {
+                    let _ = tx.send(Event::Control(env.to_vec()));
+                }
             })
             .wait()
             .map_err(|e| self.zerr(&format!("subscribe to {k}"), e))?;
@@ -445,11 +566,15 @@ impl Endpoint {
     pub fn subscribe_status(&mut self) -> Result<()> {
         let tx = self.tx.clone();
         let k = key(&self.run_id, Topic::AllStatus);
+        let wire = Arc::clone(&self.wire);
         let sub = self
             .session
             .declare_subscriber(&k)
             .callback(move |s| {
-                let _ = tx.send(Event::Status(s.payload().to_bytes().into_owned()));
+                let bytes = s.payload().to_bytes();
+                if let Some(env) = wire.open(s.key_expr().as_str(), &bytes) {
+                    let _ = tx.send(Event::Status(env.to_vec()));
+                }
             })
             .wait()
             .map_err(|e| self.zerr(&format!("subscribe to {k}"), e))?;
@@ -510,24 +635,30 @@ impl Endpoint {
     /// numeric id, and both ends keep the key's routes in their tables instead of
     /// matching it against every subscription for each message (measured: that
     /// matching was the largest zenoh cost of the F-16 run's profile).
-    pub fn publisher(&self, k: &str) -> Result<zenoh::pubsub::Publisher<'static>> {
+    ///
+    /// Its messages are sealed with the run key ([`SealedPublisher`]).
+    pub fn publisher(&self, k: &str) -> Result<SealedPublisher> {
         let ke = self
             .session
             .declare_keyexpr(k.to_owned())
             .wait()
             .map_err(|e| self.zerr(&format!("declare key {k}"), e))?;
-        self.session
+        let p = self
+            .session
             .declare_publisher(ke)
             .congestion_control(CongestionControl::Block)
             .express(false)
             .wait()
-            .map_err(|e| self.zerr(&format!("declare publisher {k}"), e))
+            .map_err(|e| self.zerr(&format!("declare publisher {k}"), e))?;
+        Ok(SealedPublisher::new(p, k, Arc::clone(&self.wire)))
     }
 
     /// Starts the heartbeat thread: the [`Status`] of every participant of this
-    /// process every [`HEARTBEAT`], from a thread of its own so that a long computation
-    /// is not taken for a hang, while a stopped process (SIGSTOP, a debugger) falls
-    /// silent. It reads the participants' atomics: the per-step path never waits for it.
+    /// process every [`HEARTBEAT`], each followed by its [`WaitState`] (what it holds
+    /// and waits for: the coordinator's progress watch), from a thread of its own. A
+    /// stopped process (SIGSTOP, a debugger) falls silent; so does a node process whose
+    /// zenoh thread computes (its transmit task shares that thread). It reads the
+    /// participants' atomics: the per-step path never waits for it.
     pub fn start_heartbeat(&mut self) -> Result<()> {
         let ids = self.identities.clone();
         let stop = Arc::clone(&self.stop);
@@ -535,6 +666,7 @@ impl Endpoint {
             while !stop.load(Ordering::Relaxed) {
                 for id in &ids {
                     let _ = id.publish();
+                    let _ = id.publish_payload(Payload::WaitState(id.wait_state()));
                 }
                 std::thread::sleep(HEARTBEAT);
             }
@@ -587,8 +719,16 @@ impl Endpoint {
         }
     }
 
-    /// Stops the heartbeat (before the process exits).
+    /// Stops the heartbeat (before the process exits), and reports the messages
+    /// dropped for failing the seal.
     pub fn close(&mut self) {
+        let n = self.wire.rejected();
+        if n > 0 && !self.stop.load(Ordering::Relaxed) {
+            eprintln!(
+                "asesim {}: dropped {n} messages that were not of this run (their seal failed or they replayed one)",
+                self.name
+            );
+        }
         self.stop.store(true, Ordering::Relaxed);
         if let Some(h) = self.heartbeat.take() {
             let _ = h.join();
@@ -628,7 +768,7 @@ pub fn decode_control(run: &str, bytes: &[u8]) -> Result<Control> {
 /// to hear ours.
 pub struct Hello {
     /// One hello key per participant this process speaks for.
-    publishers: Vec<zenoh::pubsub::Publisher<'static>>,
+    publishers: Vec<SealedPublisher>,
     pub expected: BTreeSet<String>,
     pub heard: BTreeSet<String>,
     next: Instant,
@@ -666,9 +806,13 @@ impl Hello {
         if Instant::now() >= self.next {
             for (p, id) in self.publishers.iter().zip(&ep.identities) {
                 let s = id.status();
-                p.put(encode(&Envelope::new(&ep.run_id, 0, 0, Payload::Status(s))))
-                    .wait()
-                    .map_err(|e| anyhow!("{}: publish hello: {e}", id.name))?;
+                p.put(&encode(&Envelope::new(
+                    &ep.run_id,
+                    0,
+                    0,
+                    Payload::Status(s),
+                )))
+                .map_err(|e| anyhow!("{}: publish hello: {e}", id.name))?;
             }
             self.next = Instant::now() + HELLO_PERIOD;
         }
