@@ -71,6 +71,23 @@ impl Engine {
             Units::Si => (1.0, 1.0),
             Units::UsCustomary => (LBF_TO_N, SLUG_FT2_TO_KG_M2),
         };
+        // A thrust table's stated unit must be the file's unit of force.
+        let (force, system) = match f.units {
+            Units::Si => ("N", "si"),
+            Units::UsCustomary => ("lbf", "us_customary"),
+        };
+        for (n, t) in &f.tables {
+            if !(t.units.is_empty() || t.units == force) {
+                return Err(ConfigError::new(
+                    path,
+                    format!("tables.{n}.units"),
+                    format!(
+                        "'{}', but the file's units = \"{system}\" give thrust in {force} (accepted units: {force})",
+                        t.units
+                    ),
+                ));
+            }
+        }
         let mut t = load_tables(&f.tables, &f.breakpoints, path)?;
         let mut take = |n: &str| {
             let tab = t.remove(n).ok_or_else(|| {

@@ -27,6 +27,9 @@ use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::Path;
 
+/// The `units` an aerodynamic coefficient table may state (or none).
+pub const COEFFICIENT_UNITS: &[&str] = &["", "dimensionless", "per unit non-dimensional rate"];
+
 /// Reference geometry in config (file units: m and m^2, or ft and ft^2).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -136,6 +139,20 @@ impl AeroModel {
                 "deg_per_rad".into(),
                 format!("expected about 57.2958, got {deg_per_rad}"),
             ));
+        }
+        // Coefficient tables are pure numbers: a stated unit must say so.
+        for (n, t) in &f.tables {
+            if !COEFFICIENT_UNITS.contains(&t.units.as_str()) {
+                return Err(ConfigError::new(
+                    path,
+                    format!("tables.{n}.units"),
+                    format!(
+                        "'{}': a coefficient table is dimensionless (accepted units: {})",
+                        t.units,
+                        COEFFICIENT_UNITS[1..].join(", ")
+                    ),
+                ));
+            }
         }
         let by_name = load_tables(&f.tables, &f.breakpoints, path)?;
         if by_name.len() > MAX_TABLES {
