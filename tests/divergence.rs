@@ -152,6 +152,7 @@ fn a_lost_node_is_in_the_log() {
         c.arg("--scenario")
             .arg(&scenario)
             .args(["--run-id", "lost"])
+            .env(msgs::KEY_ENV, asesim_tests::TEST_KEY)
             .stderr(Stdio::null());
         c
     };

@@ -181,6 +181,10 @@ impl Drop for Procs {
 
 /// Starts the coordinator, the recorder and every node of `scenario` as processes.
 /// The coordinator's stderr is piped (to read its error); the others inherit.
+/// The run key of the processes a test starts by hand (a run's processes share one;
+/// `asesim run` makes its own). Public: a test is no secret.
+pub const TEST_KEY: &str = "7e577e577e577e577e577e577e577e577e577e577e577e577e577e577e577e57";
+
 pub fn spawn_run(scenario: &Path, run_id: &str, out: &Path, clock_args: &[&str]) -> Procs {
     let port = std::net::TcpListener::bind("127.0.0.1:0")
         .unwrap()
@@ -191,7 +195,10 @@ pub fn spawn_run(scenario: &Path, run_id: &str, out: &Path, clock_args: &[&str])
     let s = lockstep::Scenario::load(scenario, asesim_nodes::DISCIPLINES).unwrap();
     let base = |b: &str| {
         let mut c = Command::new(bin(b));
-        c.arg("--scenario").arg(scenario).args(["--run-id", run_id]);
+        c.arg("--scenario")
+            .arg(scenario)
+            .args(["--run-id", run_id])
+            .env(msgs::KEY_ENV, TEST_KEY);
         c
     };
     let mut c = base("asesim-clock");

@@ -3,9 +3,8 @@
 //! zenoh options or command prefix (`ip netns exec NS`), and comparing recordings.
 #![allow(dead_code)]
 
-/// The run key of every process a test starts by hand (a run's processes share one;
-/// `asesim run` makes its own). Public: a test is no secret.
-pub const TEST_KEY: &str = "7e577e577e577e577e577e577e577e577e577e577e577e577e577e577e577e57";
+/// The run key of every process a test starts by hand.
+pub use asesim_tests::TEST_KEY;
 
 use asesim_tests::{bin, read_mcap, run_with_timeout, Recording};
 use std::path::{Path, PathBuf};
