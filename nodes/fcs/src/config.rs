@@ -28,6 +28,8 @@ struct RawFile {
     block: Vec<toml::Table>,
     #[serde(default)]
     subsystem: BTreeMap<String, RawSubsystem>,
+    #[serde(default)]
+    sampled: Vec<crate::sampled::RawSampled>,
 }
 
 /// A module input port: which message kind it takes and which of its fields feed
@@ -189,6 +191,8 @@ pub(crate) struct Flat {
     pub input_signals: Vec<(String, Option<String>)>,
     /// Name of every signal visible at the top level -> signal id.
     pub top: BTreeMap<String, usize>,
+    /// The `[[sampled]]` parts.
+    pub sampled: Vec<crate::sampled::Sampling>,
 }
 
 struct Loader {
@@ -233,12 +237,16 @@ impl Loader {
             return Ok(());
         }
         let raw = read_file(path)?;
-        if !raw.input.is_empty() || !raw.output.is_empty() || !raw.block.is_empty() {
+        if !raw.input.is_empty()
+            || !raw.output.is_empty()
+            || !raw.block.is_empty()
+            || !raw.sampled.is_empty()
+        {
             return Err(FcsError::new(
                 path,
                 "",
                 "",
-                "an included file may define only [subsystem.*] tables (and include others), not input, output or block",
+                "an included file may define only [subsystem.*] tables (and include others), not input, output, block or sampled",
             ));
         }
         self.add(path, raw)
@@ -1418,6 +1426,7 @@ pub(crate) fn load(path: &Path, set: &Scope) -> Result<Flat, FcsError> {
     let outputs = raw.output.clone();
     let blocks = raw.block.clone();
     let defaults = raw.params.clone();
+    let raw_sampled = raw.sampled.clone();
     loader.add(path, raw)?;
     let mut scope = eval_params(&defaults, &Scope::new(), path, "", "params")?;
     for (k, v) in set {
@@ -1486,6 +1495,7 @@ pub(crate) fn load(path: &Path, set: &Scope) -> Result<Flat, FcsError> {
         blocks,
     };
     let (_, top) = fl.instantiate(&main, "", &scope, &bound)?;
+    let sampled = crate::sampled::check(&raw_sampled, &scope, path)?;
     Ok(Flat {
         file: path.to_owned(),
         signals: fl.signals,
@@ -1495,5 +1505,6 @@ pub(crate) fn load(path: &Path, set: &Scope) -> Result<Flat, FcsError> {
         outputs,
         input_signals,
         top,
+        sampled,
     })
 }

@@ -5,6 +5,7 @@ use crate::config::{self, Def, Flat, RawInput, RawOutput};
 use crate::error::FcsError;
 use crate::expr::Scope;
 use crate::linear::StateSpace;
+use crate::sampled::Delay;
 use lockstep::{Ctx, InputSpec, Inputs, Module, ModuleError, OutputSpec};
 use msgs::{ControlInputs, FcsSignals, Payload, PayloadKind, PilotCommands};
 use nalgebra::{Complex, DMatrix};
@@ -41,6 +42,11 @@ pub struct Block {
     /// Offset of its continuous states in `x`, and of its discrete states in `z`.
     pub x_off: usize,
     pub z_off: usize,
+    /// The sampled part (`[[sampled]]` index) the block belongs to. Its states then
+    /// live in `z` at `z_off`: the discretized states (as many as `kind.n_states()`),
+    /// the memory (`kind.n_discrete()`), the output shown between samples, and the
+    /// output of the last sample waiting to be shown (one-sample delay).
+    pub sampled: Option<usize>,
     file: PathBuf,
 }
 
@@ -97,6 +103,33 @@ pub struct FcsModule {
     /// discrete blocks sample signals that depend on continuous states).
     copy_x: bool,
     max_inputs: usize,
+    /// The sampled parts.
+    groups: Vec<Group>,
+    /// Per block: whether its output depends on its inputs at the same stage (a block
+    /// of a part with a one-sample delay shows a held value: no).
+    ft: Vec<bool>,
+    /// Evaluation order of the blocks of the sampled parts at their samples.
+    sample_order: Vec<usize>,
+    /// Per block of a sampled part with continuous states: its zero-order-hold
+    /// equivalent (Ad, Bd) at the part's period.
+    disc: Vec<Option<(DMatrix<f64>, DMatrix<f64>)>>,
+}
+
+/// A sampled part of the diagram (`[[sampled]]`).
+#[derive(Debug, Clone)]
+struct Group {
+    period_s: f64,
+    delay: Delay,
+}
+
+/// How one evaluation pass computes the blocks of the sampled parts that are live (at
+/// a sample step with no computation delay).
+#[derive(Clone, Copy)]
+enum Pass<'a> {
+    /// From this pass's own inputs: the pass is at stage 1, the sample instant.
+    Sample,
+    /// Taken from these signals, computed by a pass at stage 1 of the step.
+    From(&'a [f64]),
 }
 
 fn resolve(flat: &Flat, mut id: usize, nb: usize) -> Result<usize, FcsError> {
@@ -114,6 +147,56 @@ fn resolve(flat: &Flat, mut id: usize, nb: usize) -> Result<usize, FcsError> {
         "",
         format!("signal '{}' has no source", flat.signals[id].name),
     ))
+}
+
+/// The sampled part of each flattened block (`[[sampled]]` index), checked: every
+/// name in a part's `blocks` is a block or subsystem instance (by path), no block is
+/// in two parts, and no part holds a block that samples at its own period.
+fn sampled_parts(flat: &Flat) -> Result<Vec<Option<usize>>, FcsError> {
+    let mut group_of: Vec<Option<usize>> = vec![None; flat.blocks.len()];
+    for (g, s) in flat.sampled.iter().enumerate() {
+        let Some(names) = &s.blocks else {
+            group_of.iter_mut().for_each(|v| *v = Some(g));
+            continue;
+        };
+        for (j, n) in names.iter().enumerate() {
+            let prefix = format!("{n}/");
+            let mut any = false;
+            for (b, fb) in flat.blocks.iter().enumerate() {
+                if fb.path == *n || fb.path.starts_with(&prefix) {
+                    if let Some(h) = group_of[b].filter(|&h| h != g) {
+                        return Err(FcsError::new(
+                            &flat.file,
+                            &fb.path,
+                            format!("sampled[{g}].blocks[{j}]"),
+                            format!("the block is already in sampled[{h}]"),
+                        ));
+                    }
+                    group_of[b] = Some(g);
+                    any = true;
+                }
+            }
+            if !any {
+                return Err(FcsError::new(
+                    &flat.file,
+                    "",
+                    format!("sampled[{g}].blocks[{j}]"),
+                    format!("no block or subsystem instance '{n}' in the diagram"),
+                ));
+            }
+        }
+    }
+    for (b, fb) in flat.blocks.iter().enumerate() {
+        if let (Some(g), Some(_)) = (group_of[b], fb.kind.sample_period()) {
+            return Err(FcsError::new(
+                &fb.file,
+                &fb.path,
+                format!("sampled[{g}]"),
+                format!("a '{}' block samples at its own period and cannot be in a sampled part (whose continuous blocks are discretized at the part's period); keep it outside the part", fb.type_name),
+            ));
+        }
+    }
+    Ok(group_of)
 }
 
 /// Top-level property names of a message kind, from its JSON schema.
@@ -152,9 +235,10 @@ impl FcsModule {
         let file = flat.file.clone();
         let nb = flat.blocks.len();
         let n_in = flat.input_signals.len();
+        let group_of = sampled_parts(&flat)?;
         let mut blocks = Vec::with_capacity(nb);
         let (mut x_off, mut z_off) = (0, 0);
-        for fb in &flat.blocks {
+        for (b, fb) in flat.blocks.iter().enumerate() {
             let inputs = fb
                 .inputs
                 .iter()
@@ -167,11 +251,42 @@ impl FcsModule {
                 inputs,
                 x_off,
                 z_off,
+                sampled: group_of[b],
                 file: fb.file.clone(),
             });
-            x_off += fb.kind.n_states();
-            z_off += fb.kind.n_discrete();
+            if group_of[b].is_some() {
+                z_off += fb.kind.n_states() + fb.kind.n_discrete() + 2;
+            } else {
+                x_off += fb.kind.n_states();
+                z_off += fb.kind.n_discrete();
+            }
         }
+        let groups: Vec<Group> = flat
+            .sampled
+            .iter()
+            .map(|s| Group {
+                period_s: s.period_s,
+                delay: s.delay,
+            })
+            .collect();
+        let ft: Vec<bool> = blocks
+            .iter()
+            .map(|b| {
+                b.kind.feedthrough()
+                    && !b
+                        .sampled
+                        .is_some_and(|g| groups[g].delay == Delay::OneSample)
+            })
+            .collect();
+        let disc = blocks
+            .iter()
+            .map(|b| match (&b.kind, b.sampled) {
+                (Kind::Lti { ss, .. }, Some(g)) => {
+                    Some(crate::sampled::zoh(ss, groups[g].period_s))
+                }
+                _ => None,
+            })
+            .collect();
         let mut names = BTreeMap::new();
         for (name, &id) in &flat.top {
             names.insert(name.clone(), resolve(&flat, id, nb)?);
@@ -183,7 +298,17 @@ impl FcsModule {
                     .or_insert(resolve(&flat, id, nb)?);
             }
         }
-        let order = topo_order(&blocks, nb)?;
+        let order = topo_order(&blocks, nb, &|b, _| ft[b])?;
+        // At a sample, a part's blocks are evaluated in the order of their own
+        // feedthrough within the part; signals from outside it are given.
+        let sample_order: Vec<usize> = topo_order(&blocks, nb, &|b, s| {
+            blocks[b].sampled.is_some()
+                && blocks[b].kind.feedthrough()
+                && blocks[s].sampled == blocks[b].sampled
+        })?
+        .into_iter()
+        .filter(|&b| blocks[b].sampled.is_some())
+        .collect();
 
         // Units: stated ones, then carried through unit-preserving blocks.
         let mut units: Vec<Option<String>> = flat.blocks.iter().map(|b| b.unit.clone()).collect();
@@ -293,8 +418,12 @@ impl FcsModule {
             units,
             n_x,
             n_zb,
-            copy_x: has_discrete && n_x > 0,
+            copy_x: (has_discrete || !groups.is_empty()) && n_x > 0,
             max_inputs,
+            groups,
+            ft,
+            sample_order,
+            disc,
         };
         let mut seen = BTreeSet::new();
         for (i, o) in flat.outputs.iter().enumerate() {
@@ -467,7 +596,7 @@ impl FcsModule {
                 continue;
             }
             need[s] = true;
-            if self.blocks[s].kind.feedthrough() {
+            if self.ft[s] {
                 stack.extend(self.blocks[s].inputs.iter().copied());
             }
         }
@@ -518,6 +647,7 @@ impl FcsModule {
         Ok(())
     }
 
+    #[allow(clippy::too_many_arguments)]
     fn eval(
         &self,
         blocks: &[usize],
@@ -526,9 +656,22 @@ impl FcsModule {
         z: &[f64],
         sig: &mut [f64],
         scratch: &mut Vec<f64>,
-    ) {
+        pass: Pass<'_>,
+    ) -> Result<(), ModuleError> {
         for &b in blocks {
             let bl = &self.blocks[b];
+            if let Some(g) = bl.sampled {
+                sig[b] = if !self.live(g, ctx)? {
+                    z[bl.z_off + bl.kind.n_states() + bl.kind.n_discrete()]
+                } else if let Pass::From(s1) = pass {
+                    s1[b]
+                } else {
+                    scratch.clear();
+                    scratch.extend(bl.inputs.iter().map(|&s| sig[s]));
+                    self.sampled_value(b, ctx, z, scratch)
+                };
+                continue;
+            }
             scratch.clear();
             scratch.extend(bl.inputs.iter().map(|&s| sig[s]));
             let nx = bl.kind.n_states();
@@ -539,6 +682,141 @@ impl FcsModule {
                 &z[bl.z_off..bl.z_off + nz],
                 scratch,
             );
+        }
+        Ok(())
+    }
+
+    /// Whether sampled part `g` is live at `ctx`: its step is a sample step and its
+    /// outputs have no computation delay, so they are computed from the sample at
+    /// stage 1 of this step (else they are the values held in `z`).
+    fn live(&self, g: usize, ctx: &Ctx) -> Result<bool, ModuleError> {
+        let grp = &self.groups[g];
+        Ok(grp.delay == Delay::None && self.group_hit(g, ctx)?)
+    }
+
+    /// Whether the step of `ctx` is a sample step of part `g` (`t0 + j T`).
+    fn group_hit(&self, g: usize, ctx: &Ctx) -> Result<bool, ModuleError> {
+        Ok(ctx.step % self.period_steps(g, ctx)? == 0)
+    }
+
+    /// The period of part `g` in steps.
+    fn period_steps(&self, g: usize, ctx: &Ctx) -> Result<u64, ModuleError> {
+        let t = self.groups[g].period_s;
+        let n = (t / ctx.dt_s).round();
+        if n < 1.0 || (n * ctx.dt_s - t).abs() > 1e-9 * t {
+            return Err(ModuleError::new(format!(
+                "{}: sampled[{g}].period_s = {t} s is not a whole multiple of the step dt = {} s",
+                self.file.display(),
+                ctx.dt_s
+            )));
+        }
+        Ok(n as u64)
+    }
+
+    /// The output of block `b` of a sampled part at a sample, from its discretized
+    /// states and memory in `z` and its inputs `u` at the sample instant.
+    fn sampled_value(&self, b: usize, ctx: &Ctx, z: &[f64], u: &[f64]) -> f64 {
+        let bl = &self.blocks[b];
+        let (ns, nd) = (bl.kind.n_states(), bl.kind.n_discrete());
+        let zb = &z[bl.z_off..bl.z_off + ns + nd];
+        match &bl.kind {
+            Kind::RateLimit {
+                rising, falling, ..
+            } => {
+                // Moves at most rate * T from its output at the previous sample.
+                let t = bl.sampled.map_or(ctx.dt_s, |g| self.groups[g].period_s);
+                zb[0] + (u[0] - zb[0]).clamp(falling * t, rising * t)
+            }
+            k => k.output(ctx, &zb[..ns], &zb[ns..], u),
+        }
+    }
+
+    /// Advances block `b` of a sampled part by one sample from its inputs `u` and its
+    /// output `y` at the sample, and keeps `y`: shown from now on with no delay,
+    /// waiting for the next sample instant with a one-sample delay.
+    fn sampled_update(&self, b: usize, z: &mut [f64], u: &[f64], y: f64) {
+        let bl = &self.blocks[b];
+        let (ns, nd) = (bl.kind.n_states(), bl.kind.n_discrete());
+        let g = bl.sampled.map(|g| &self.groups[g]);
+        let t = g.map_or(0.0, |g| g.period_s);
+        let delayed = g.is_some_and(|g| g.delay == Delay::OneSample);
+        let zb = &mut z[bl.z_off..bl.z_off + ns + nd + 2];
+        match (&bl.kind, &self.disc[b]) {
+            (Kind::Lti { .. }, Some((ad, bd))) => {
+                let next: Vec<f64> = (0..ns)
+                    .map(|i| bd[(i, 0)] * u[0] + (0..ns).map(|j| ad[(i, j)] * zb[j]).sum::<f64>())
+                    .collect();
+                zb[..ns].copy_from_slice(&next);
+            }
+            (Kind::Integrator { k, min, max, .. }, _) => {
+                zb[0] = (zb[0] + k * t * u[0]).clamp(*min, *max);
+            }
+            (k, _) => k.update(&mut zb[ns..ns + nd], u, y, true),
+        }
+        zb[ns + nd + usize::from(delayed)] = y;
+    }
+
+    /// At the end of the step before a sample instant of part `g` (period `n` steps)
+    /// with a one-sample delay: the outputs of the last sample are shown from the next
+    /// step on.
+    fn show_next(&self, g: usize, n: u64, ctx: &Ctx, z: &mut [f64]) {
+        if self.groups[g].delay != Delay::OneSample || (ctx.step + 1) % n != 0 {
+            return;
+        }
+        for bl in self.blocks.iter().filter(|b| b.sampled == Some(g)) {
+            let h = bl.z_off + bl.kind.n_states() + bl.kind.n_discrete();
+            z[h] = z[h + 1];
+        }
+    }
+
+    /// Reads the ports `reads` and evaluates `blocks` at `ctx`. At stages 2..4 of a
+    /// sample step of a part with no computation delay, that part's signals are first
+    /// computed by a pass at stage 1 (time `t_k`, the states at `t_k`, the stage-1
+    /// inputs), so they do not depend on the inputs of stages 2..4.
+    #[allow(clippy::too_many_arguments)]
+    fn signals(
+        &self,
+        blocks: &[usize],
+        reads: &[usize],
+        ctx: &Ctx,
+        x: &[f64],
+        z: &[f64],
+        u: &Inputs<'_>,
+        sig: &mut [f64],
+    ) -> Result<(), ModuleError> {
+        let mut scratch = Vec::with_capacity(self.max_inputs);
+        let mut need1 = false;
+        if ctx.stage > 1 {
+            for g in 0..self.groups.len() {
+                need1 |= self.live(g, ctx)?;
+            }
+        }
+        if need1 {
+            let (u1, t1) = u.stage1().ok_or_else(|| {
+                ModuleError::new(format!(
+                    "{}: a sampled part needs the stage-1 inputs of the step at stage {}, and the runner did not give them",
+                    self.file.display(),
+                    ctx.stage
+                ))
+            })?;
+            let ctx1 = Ctx {
+                stage: 1,
+                t_s: t1,
+                ..*ctx
+            };
+            let xk = if self.copy_x {
+                &z[self.n_zb..self.n_zb + self.n_x]
+            } else {
+                x
+            };
+            let mut sig1 = vec![0.0; sig.len()];
+            self.read_inputs(reads, &u1, &mut sig1)?;
+            self.eval(blocks, &ctx1, xk, z, &mut sig1, &mut scratch, Pass::Sample)?;
+            self.read_inputs(reads, u, sig)?;
+            self.eval(blocks, ctx, x, z, sig, &mut scratch, Pass::From(&sig1))
+        } else {
+            self.read_inputs(reads, u, sig)?;
+            self.eval(blocks, ctx, x, z, sig, &mut scratch, Pass::Sample)
         }
     }
 
@@ -553,9 +831,7 @@ impl FcsModule {
     ) -> Result<Vec<f64>, ModuleError> {
         let mut sig = vec![0.0; self.blocks.len() + self.n_in];
         let all: Vec<usize> = (0..self.in_ports.len()).collect();
-        self.read_inputs(&all, u, &mut sig)?;
-        let mut scratch = Vec::with_capacity(self.max_inputs);
-        self.eval(&self.order, ctx, x, z, &mut sig, &mut scratch);
+        self.signals(&self.order, &all, ctx, x, z, u, &mut sig)?;
         Ok(sig)
     }
 
@@ -636,6 +912,14 @@ impl FcsModule {
         let mut forms = Vec::with_capacity(set.len());
         for &b in &set {
             let bl = &self.blocks[b];
+            if let Some(g) = bl.sampled {
+                return Err(FcsError::new(
+                    &bl.file,
+                    &bl.name,
+                    format!("sampled[{g}]"),
+                    "the path runs through a sampled part; the linear model covers continuous paths only",
+                ));
+            }
             let ss = match bl.kind.linear() {
                 Some(Linear::Continuous(ss)) => ss,
                 Some(Linear::Discrete { .. }) => {
@@ -996,15 +1280,21 @@ fn generic_payload(
         .map_err(|e| format!("these fields do not make a {}: {e}", kind.name()))
 }
 
-/// Evaluation order: every block after the blocks it reads directly; a cycle of
-/// direct-feedthrough blocks is an algebraic loop.
-fn topo_order(blocks: &[Block], nb: usize) -> Result<Vec<usize>, FcsError> {
+/// Evaluation order: every block after the blocks it reads directly (`direct(b, s)`:
+/// block `b` reads block `s` at the same instant); a cycle of direct-feedthrough blocks
+/// is an algebraic loop.
+fn topo_order(
+    blocks: &[Block],
+    nb: usize,
+    direct: &dyn Fn(usize, usize) -> bool,
+) -> Result<Vec<usize>, FcsError> {
     let mut colour = vec![0u8; nb];
     let mut order = Vec::with_capacity(nb);
     fn visit(
         b: usize,
         blocks: &[Block],
         nb: usize,
+        direct: &dyn Fn(usize, usize) -> bool,
         colour: &mut [u8],
         order: &mut Vec<usize>,
         path: &mut Vec<usize>,
@@ -1036,11 +1326,9 @@ fn topo_order(blocks: &[Block], nb: usize) -> Result<Vec<usize>, FcsError> {
         }
         colour[b] = 1;
         path.push(b);
-        if blocks[b].kind.feedthrough() {
-            for &s in &blocks[b].inputs {
-                if s < nb {
-                    visit(s, blocks, nb, colour, order, path)?;
-                }
+        for &s in &blocks[b].inputs {
+            if s < nb && direct(b, s) {
+                visit(s, blocks, nb, direct, colour, order, path)?;
             }
         }
         path.pop();
@@ -1050,7 +1338,7 @@ fn topo_order(blocks: &[Block], nb: usize) -> Result<Vec<usize>, FcsError> {
     }
     for b in 0..nb {
         let mut path = Vec::new();
-        visit(b, blocks, nb, &mut colour, &mut order, &mut path)?;
+        visit(b, blocks, nb, direct, &mut colour, &mut order, &mut path)?;
     }
     Ok(order)
 }
@@ -1072,7 +1360,7 @@ impl Module for FcsModule {
 
     fn state_names(&self) -> Vec<String> {
         let mut v = Vec::with_capacity(self.n_x);
-        for b in &self.blocks {
+        for b in self.blocks.iter().filter(|b| b.sampled.is_none()) {
             for i in 0..b.kind.n_states() {
                 v.push(format!("{}.x{i}", b.name));
             }
@@ -1083,6 +1371,7 @@ impl Module for FcsModule {
     fn initial_state(&self) -> Vec<f64> {
         self.blocks
             .iter()
+            .filter(|b| b.sampled.is_none())
             .flat_map(|b| b.kind.initial_state())
             .collect()
     }
@@ -1090,8 +1379,17 @@ impl Module for FcsModule {
     fn discrete_names(&self) -> Vec<String> {
         let mut v = Vec::new();
         for b in &self.blocks {
+            if b.sampled.is_some() {
+                for i in 0..b.kind.n_states() {
+                    v.push(format!("{}.s{i}", b.name));
+                }
+            }
             for i in 0..b.kind.n_discrete() {
                 v.push(format!("{}.z{i}", b.name));
+            }
+            if b.sampled.is_some() {
+                v.push(format!("{}.held", b.name));
+                v.push(format!("{}.next", b.name));
             }
         }
         if self.copy_x {
@@ -1105,11 +1403,17 @@ impl Module for FcsModule {
     }
 
     fn initial_discrete(&self) -> Vec<f64> {
-        let mut z: Vec<f64> = self
-            .blocks
-            .iter()
-            .flat_map(|b| b.kind.initial_discrete())
-            .collect();
+        let mut z: Vec<f64> = Vec::with_capacity(self.n_zb + self.n_x);
+        for b in &self.blocks {
+            if b.sampled.is_some() {
+                z.extend(b.kind.initial_state());
+            }
+            z.extend(b.kind.initial_discrete());
+            if b.sampled.is_some() {
+                // Shown before the first sample of a part with a one-sample delay.
+                z.extend([0.0, 0.0]);
+            }
+        }
         if self.copy_x {
             z.extend(self.initial_state());
         }
@@ -1129,9 +1433,7 @@ impl Module for FcsModule {
             .get(port)
             .ok_or_else(|| ModuleError::new(format!("no output port {port}")))?;
         let mut sig = vec![0.0; self.blocks.len() + self.n_in];
-        self.read_inputs(&p.reads, u, &mut sig)?;
-        let mut scratch = Vec::with_capacity(self.max_inputs);
-        self.eval(&p.blocks, ctx, x, z, &mut sig, &mut scratch);
+        self.signals(&p.blocks, &p.reads, ctx, x, z, u, &mut sig)?;
         Ok(match &p.fields {
             OutFields::Control(s) => ControlInputs {
                 elevator_rad: sig[s[0]],
@@ -1168,7 +1470,7 @@ impl Module for FcsModule {
         let mut scratch = Vec::with_capacity(self.max_inputs);
         for b in &self.blocks {
             let nx = b.kind.n_states();
-            if nx == 0 {
+            if nx == 0 || b.sampled.is_some() {
                 continue;
             }
             scratch.clear();
@@ -1204,7 +1506,7 @@ impl Module for FcsModule {
             let mut scratch = Vec::with_capacity(self.max_inputs);
             for (bi, b) in self.blocks.iter().enumerate() {
                 let nz = b.kind.n_discrete();
-                if nz == 0 {
+                if nz == 0 || b.sampled.is_some() {
                     continue;
                 }
                 let hit = self.sample_hit(b, ctx)?;
@@ -1213,10 +1515,38 @@ impl Module for FcsModule {
                 b.kind
                     .update(&mut z[b.z_off..b.z_off + nz], &scratch, sig[bi], hit);
             }
+            for g in 0..self.groups.len() {
+                let n = self.period_steps(g, ctx)?;
+                if ctx.step % n != 0 {
+                    self.show_next(g, n, ctx, z);
+                    continue;
+                }
+                // The part's outputs from the sample at t_k (as the stages of this
+                // step saw them when it has no delay), then its states and memories,
+                // each from those values.
+                let mut fresh = sig.clone();
+                for &b in &self.sample_order {
+                    let bl = &self.blocks[b];
+                    if bl.sampled == Some(g) {
+                        scratch.clear();
+                        scratch.extend(bl.inputs.iter().map(|&s| fresh[s]));
+                        fresh[b] = self.sampled_value(b, ctx, z, &scratch);
+                    }
+                }
+                for &b in &self.sample_order {
+                    let bl = &self.blocks[b];
+                    if bl.sampled == Some(g) {
+                        scratch.clear();
+                        scratch.extend(bl.inputs.iter().map(|&s| fresh[s]));
+                        self.sampled_update(b, z, &scratch, fresh[b]);
+                    }
+                }
+                self.show_next(g, n, ctx, z);
+            }
         }
         for b in &self.blocks {
             let nx = b.kind.n_states();
-            if nx > 0 {
+            if nx > 0 && b.sampled.is_none() {
                 b.kind.project(&mut x_next[b.x_off..b.x_off + nx]);
             }
         }

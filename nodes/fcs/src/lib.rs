@@ -138,7 +138,7 @@
 //! | `second_order` | `input` `wn_rad_s` `zeta` `gain` (1) | K wn^2/(s^2 + 2 zeta wn s + wn^2) |
 //! | `transfer_function` | `input` `num` `den` (descending powers) `allow_unstable` (false) | proper; [`linear`] |
 //! | `delay` | `input` `delay_s` `method` ("pade": `order` (3); "buffer": `sample_period_s`) | |
-//! | `zero_order_hold` | `input` `sample_period_s` `initial` | sampled |
+//! | `zero_order_hold` | `input` `sample_period_s` `initial` | sampled, one step late (see [Sampled parts](#sampled-parts) for no delay) |
 //! | `discrete_tf` | `input` `num` `den` (powers of z) `sample_period_s` | sampled |
 //! | `saturation` | `input` `min` `max` | |
 //! | `rate_limit` | `input` `rising` `falling` (-rising) `initial` | Simulink's Rate Limiter |
@@ -165,6 +165,55 @@
 //! limiter, backlash and relay keep their output at the last step boundary. The order
 //! at a step boundary is documented on [`FcsModule`]'s `end_step`.
 //!
+//! Everything else is evaluated at every RK4 stage, from that stage's inputs and
+//! states: a continuous law.
+//!
+//! # Sampled parts
+//!
+//! A digital law that samples its inputs once per frame and holds its commands (as
+//! Simulink's zero-order hold with no computation delay, or a flight computer that
+//! outputs within its frame) is a sampled part of the diagram:
+//!
+//! ```toml
+//! [[sampled]]
+//! period_s = 0.02          # a whole multiple of the run's step (number or expression)
+//! delay = "none"           # or "one_sample"; default "none"
+//! blocks = ["pitch"]       # blocks or subsystem instances, by path; absent: the whole diagram
+//! ```
+//!
+//! Several tables give several parts (each block in one at most; a table without
+//! `blocks` must be the only one). A part samples at `t0 + j T` (`T = period_s`, a
+//! whole multiple `n` of the step): at stage 1 of step `j n`, from the states at the
+//! step start and the stage-1 inputs (sources in or upstream of the part read
+//! `t_{jn}`), it computes its signals once; they are held over every RK4 stage of the
+//! `n` steps until the next sample. With `delay = "none"` the values of the sample at
+//! `t_{jn}` are seen from `t_{jn}` on (at all four stages of that step: stages 2..4
+//! reuse the stage-1 inputs, so the part never depends on stage-2..4 inputs); with
+//! `delay = "one_sample"` they are seen from `t_{(j+1)n}` on (zero before), and the
+//! part's outputs have no direct feedthrough at all.
+//!
+//! Feedthrough: with no delay, a port that reads a part's signal feeds through from
+//! the inputs the part reads directly (at stage 1 the command is a function of the
+//! sample); the scenario orders the nodes by it and refuses a loop through it (as
+//! Simulink's algebraic-loop check does for a hold with no delay). A one-sample delay,
+//! or a state in the path (a lag, an integrator, an actuator outside the part),
+//! removes it.
+//!
+//! Discretization: the part's states advance once per sample. Each continuous block
+//! in it is replaced by its zero-order-hold (step-invariant) equivalent at `T`:
+//! `s_{j+1} = e^{A T} s_j + int_0^T e^{A s} ds B u_j`, `y_j = C s_j + D u_j`; the
+//! integrator becomes forward Euler `s + k T u` (clamped to its limits), which is
+//! Simulink's Discrete-Time Integrator default; the rate limiter moves at most `rate T`
+//! per sample; backlash and relay update their memory per sample. The ZOH equivalent is
+//! exact for inputs held over the sample, keeps DC gain and stability at any `T`, and
+//! keeps each block's feedthrough as in the continuous diagram (Tustin would give every
+//! lag a direct term, turning a loop closed through a lag into an algebraic loop); a
+//! law designed in `z` is written as gains, sums and these blocks, or kept outside
+//! (a part cannot hold `zero_order_hold`, `discrete_tf` or a buffer `delay`, which
+//! sample at their own period). The linear model and Bode tools refuse a path through
+//! a sampled part. Checked against an independent RK4 + hold computation in
+//! `nodes/fcs/tests/sampled.rs` (to round-off, 1e-12 of the peak).
+//!
 //! # Checks before the run
 //!
 //! Every input wired; no unknown signal, block type, field or parameter; no algebraic
@@ -181,6 +230,7 @@ mod error;
 pub mod expr;
 pub mod fields;
 pub mod linear;
+mod sampled;
 pub mod table;
 
 pub use blocks::{Criterion, Kind, Linear};
@@ -188,6 +238,7 @@ pub use config::{unit_from_field, BLOCK_TYPES};
 pub use diagram::{Block, BodePoint, FcsModule, LinearModel};
 pub use error::FcsError;
 pub use linear::StateSpace;
+pub use sampled::Delay;
 
 /// A Bode table as text (frequency Hz, magnitude dB, phase deg), one line per point,
 /// for `asesim fcs bode`.

@@ -67,13 +67,51 @@ impl ModuleError {
 pub struct Inputs<'a> {
     pub(crate) specs: &'a [InputSpec],
     pub(crate) values: &'a [Option<Payload>],
+    /// At stages 2..4: the inputs of stage 1 of the same step and that stage's time,
+    /// for modules with sampled parts (which sample their inputs at the step start).
+    pub(crate) stage1: Option<(&'a [Option<Payload>], f64)>,
 }
 
 impl<'a> Inputs<'a> {
     /// Inputs over explicit values, for unit tests of a module and for tools that
     /// evaluate a module outside a run (trim, linearization).
     pub fn new(specs: &'a [InputSpec], values: &'a [Option<Payload>]) -> Self {
-        Self { specs, values }
+        Self {
+            specs,
+            values,
+            stage1: None,
+        }
+    }
+
+    /// Inputs at stage 2, 3 or 4 that also carry the step's stage-1 inputs (all of
+    /// them, as stage 1 is complete) and the stage-1 time `t1_s` (= `t_k`).
+    pub fn with_stage1(
+        specs: &'a [InputSpec],
+        values: &'a [Option<Payload>],
+        stage1: &'a [Option<Payload>],
+        t1_s: f64,
+    ) -> Self {
+        Self {
+            specs,
+            values,
+            stage1: Some((stage1, t1_s)),
+        }
+    }
+
+    /// The inputs of stage 1 of the current step with that stage's time (`t_k`), when
+    /// the runner gave them (at stages 2..4); `None` at stage 1 (the inputs are then
+    /// those of stage 1) and from tools that evaluate a module outside a run.
+    pub fn stage1(&self) -> Option<(Inputs<'a>, f64)> {
+        self.stage1.map(|(v, t)| {
+            (
+                Inputs {
+                    specs: self.specs,
+                    values: v,
+                    stage1: None,
+                },
+                t,
+            )
+        })
     }
 
     /// The value on input port `port`.
