@@ -600,6 +600,9 @@ impl Scenario {
     }
 }
 
+/// The latest simulation time a run may reach, s (2^21 s): see `steps`.
+pub const MAX_TIME_S: f64 = 2_097_152.0;
+
 /// `t0 + (k + frac) dt`, the one formula for time.
 pub fn stage_time(t0_s: f64, dt_s: f64, k: u64, frac: f64) -> f64 {
     t0_s + (k as f64 + frac) * dt_s
@@ -618,32 +621,6 @@ fn steps(run: &RunConfig) -> Result<u64, String> {
             run.t_end_s, run.t0_s
         ));
     }
-    let n = ((run.t_end_s - run.t0_s) / run.dt_s).round();
-    let back = n * run.dt_s;
-    if (back - (run.t_end_s - run.t0_s)).abs() > 1e-9 * (run.t_end_s - run.t0_s).abs().max(1.0) {
-        return Err(format!(
-            "t_end_s - t0_s = {} s is not a whole number of steps of dt_s = {} s",
-/// The latest simulation time a run may reach, s (2^21 s): see `steps`.
-pub const MAX_TIME_S: f64 = 2_097_152.0;
-
-            run.t_end_s - run.t0_s,
-            run.dt_s
-        ));
-    }
-    if n > 1e12 {
-        return Err(format!("{n} steps is more than this tool runs"));
-    }
-    Ok(n as u64)
-}
-
-/// Checks the direct-feedthrough graph across nodes for cycles and returns the longest
-/// chain of one-way hops in a stage (the last hop being to the modules that take the
-/// final outputs into their derivatives).
-/// The critical path of one stage when the nodes run in processes: `process[i]` is
-/// the process of node `i` (same value: same process, their exchange is free). Each
-/// edge between processes is one one-way network hop.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct CriticalPath {
     // The recorder's log time is the simulation time in whole ns (u64, from 0): t0 must
     // not be negative, and up to 2^21 s (24 days) an f64 time resolves better than
     // half a ns and t * 1e9 is an exact integer, so every step's log time is exact.
@@ -665,6 +642,29 @@ pub struct CriticalPath {
             run.dt_s
         ));
     }
+    let n = ((run.t_end_s - run.t0_s) / run.dt_s).round();
+    let back = n * run.dt_s;
+    if (back - (run.t_end_s - run.t0_s)).abs() > 1e-9 * (run.t_end_s - run.t0_s).abs().max(1.0) {
+        return Err(format!(
+            "t_end_s - t0_s = {} s is not a whole number of steps of dt_s = {} s",
+            run.t_end_s - run.t0_s,
+            run.dt_s
+        ));
+    }
+    if n > 1e12 {
+        return Err(format!("{n} steps is more than this tool runs"));
+    }
+    Ok(n as u64)
+}
+
+/// Checks the direct-feedthrough graph across nodes for cycles and returns the longest
+/// chain of one-way hops in a stage (the last hop being to the modules that take the
+/// final outputs into their derivatives).
+/// The critical path of one stage when the nodes run in processes: `process[i]` is
+/// the process of node `i` (same value: same process, their exchange is free). Each
+/// edge between processes is one one-way network hop.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CriticalPath {
     /// The longest chain of one-way network hops in one RK4 stage.
     pub hops_per_stage: usize,
     /// That chain, as `node/port` outputs and the reader at its end.
