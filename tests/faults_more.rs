@@ -127,24 +127,29 @@ fn kill_mid_run(victim: &str) {
             "reason: {}",
             end["reason"]
         );
+        // Its token drops with its links; its heartbeat watch would end them too.
+        assert!(
+            took < Duration::from_secs(2),
+            "the nodes took {took:?} to give up"
+        );
     } else {
         assert!(
             clock_err.contains(victim) && clock_err.contains("died"),
             "coordinator said: {clock_err}"
         );
-        // Detected through liveliness: 2 s is the bound.
+        // Detected through liveliness: 2 s is the bound, for every process.
         assert!(
-            took < Duration::from_secs(8),
+            took < Duration::from_secs(2),
             "the run took {took:?} to end"
         );
-        // The coordinator names the step the victim had reached (its last heartbeat,
-        // at most 100 ms old): every step before it was completed by every node, so
-        // every one of them must be in the file.
+        // The coordinator names the step the run stopped at (the earliest final
+        // position of the nodes that stopped on its abort): every step before it was
+        // completed by every node and is in the file, and no step after the next.
         let (step, _) = step_named(&clock_err)
             .unwrap_or_else(|| panic!("no step in the coordinator's error: {clock_err}"));
         assert!(
-            complete >= step,
-            "victim was at step {step} but only {complete} steps are recorded"
+            step <= complete && complete <= step + 1,
+            "the run stopped at step {step} but {complete} steps are recorded"
         );
     }
     // None lost, none altered: each recorded step is the undisturbed run's step.
