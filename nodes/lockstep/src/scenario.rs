@@ -875,3 +875,39 @@ fn feedthrough_depth(nodes: &[NodeInfo]) -> Result<usize, String> {
     }
     Ok(depth)
 }
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod limits {
+    use super::*;
+
+    /// A file one byte over the limit (sparse: nothing is written) is refused by size,
+    /// and a folder as not a regular file.
+    #[test]
+    fn a_file_over_the_size_limit_is_refused_before_it_is_read() {
+        let d = std::env::temp_dir().join(format!("lockstep-limits-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        let p = d.join("big.toml");
+        let f = std::fs::File::create(&p).unwrap();
+        f.set_len(MAX_FILE_BYTES + 1).unwrap();
+        let e = read_bounded(&p).unwrap_err();
+        assert!(e.to_string().contains("larger than the limit"), "{e}");
+        assert!(read_bounded(&d)
+            .unwrap_err()
+            .to_string()
+            .contains("not a regular file"));
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    /// NaN and infinities are found at any depth and named by their dotted path.
+    #[test]
+    fn a_non_finite_number_is_named_by_its_path() {
+        let p = Path::new("x.toml");
+        let e = finite_numbers(p, "a = 1.0\n[t]\nv = [[1.0, 2.0], [3.0, -inf]]\n").unwrap_err();
+        assert_eq!(e.field, "t.v[1][1]");
+        assert!(e.message.contains("-inf"), "{e}");
+        let e = finite_numbers(p, "[[m]]\nf = 1.0\n[[m]]\nf = nan\n").unwrap_err();
+        assert_eq!(e.field, "m[1].f");
+        assert!(finite_numbers(p, "a = 1e308\nb = -1e-308\nc = 3\n").is_ok());
+    }
+}
