@@ -147,6 +147,7 @@ struct ClockCli {
 /// `main` of the coordinator binary. Prints the run summary on stdout.
 pub fn clock_main(disciplines: &[Discipline]) -> u8 {
     crate::default_runtime();
+    const MAX_TIMEOUT_S: f64 = 604_800.0;
     let cli = ClockCli::parse();
     report(
         "clock",
@@ -161,8 +162,10 @@ pub fn clock_main(disciplines: &[Discipline]) -> u8 {
                 ("--join-timeout-s", cli.join_timeout_s),
                 ("--hang-timeout-s", cli.hang_timeout_s),
             ] {
-                if !(v.is_finite() && v > 0.0) {
-                    bail!("{name} must be a positive number of seconds, got {v}");
+                // A week at most: longer is a typo, and Duration would overflow far
+                // beyond (asesim run and deploy check the same bound).
+                if !(v.is_finite() && v > 0.0 && v <= MAX_TIMEOUT_S) {
+                    bail!("{name} must be a positive number of seconds up to {MAX_TIMEOUT_S}, got {v}");
                 }
             }
             let opts = CoordinatorOptions {
