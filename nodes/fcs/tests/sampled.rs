@@ -461,3 +461,120 @@ fn bad_sampled_tables_are_refused_naming_the_field() {
         );
     }
 }
+
+/// FNV-1a over (node, port, step, stage, value bits) of every message at every stage.
+struct H(u64, u64);
+impl Sink for H {
+    fn message(
+        &mut self,
+        n: usize,
+        port: usize,
+        k: u64,
+        st: u8,
+        p: &Payload,
+    ) -> Result<(), String> {
+        let v: Vec<f64> = match p {
+            Payload::FcsSignals(s) => s.values.clone(),
+            Payload::ControlInputs(c) => {
+                vec![c.elevator_rad, c.aileron_rad, c.rudder_rad, c.throttle]
+            }
+            Payload::PilotCommands(c) => {
+                vec![c.nz_cmd_g, c.roll_rate_cmd_rad_s, c.pedal_rad, c.throttle]
+            }
+            _ => panic!("unexpected {}", p.kind().name()),
+        };
+        for w in [n as u64, port as u64, k, st as u64]
+            .into_iter()
+            .chain(v.iter().map(|x| x.to_bits()))
+        {
+            for b in w.to_le_bytes() {
+                self.0 = (self.0 ^ b as u64).wrapping_mul(0x100000001b3);
+            }
+        }
+        self.1 += 1;
+        Ok(())
+    }
+}
+fn bits_of(path: &std::path::Path) -> (u64, u64) {
+    let s = Scenario::load(path, &[fcs::DISCIPLINE]).unwrap_or_else(|e| panic!("{e}"));
+    let mut h = H(0xcbf29ce484222325, 0);
+    InProcess::new(&s).unwrap().run(&mut h).unwrap();
+    (h.0, h.1)
+}
+
+#[test]
+fn diagrams_without_sampled_parts_give_the_bits_they_gave_before() {
+    // A diagram of every memory kind (zero_order_hold at 2 dt, discrete_tf, buffer
+    // delay, rate limit, limited integrator, backlash, lags) and the F-16 law open loop.
+    let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let dir = std::env::temp_dir().join(format!("fcs-sampled-bits-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("src.toml"), "[[output]]\nport = \"t\"\nkind = \"FcsSignals\"\nsignals = [\"s\"]\n[[block]]\nname = \"s\"\ntype = \"sine\"\namplitude = 1.0\nfrequency_hz = 1.3\nphase_rad = 0.0\nbias = 0.0\n").unwrap();
+    std::fs::write(
+        dir.join("dut.toml"),
+        r#"
+[[input]]
+port = "src"
+kind = "FcsSignals"
+fields = { "values[0]" = "u" }
+[[output]]
+port = "out"
+kind = "FcsSignals"
+signals = ["zoh", "dtf", "buf", "rl", "lag", "int", "bl", "lag2"]
+[[block]]
+name = "zoh"
+type = "zero_order_hold"
+input = "u"
+sample_period_s = 0.02
+[[block]]
+name = "dtf"
+type = "discrete_tf"
+input = "u"
+num = [0.1, 0.05]
+den = [1.0, -0.8]
+sample_period_s = 0.01
+[[block]]
+name = "buf"
+type = "delay"
+input = "lag"
+delay_s = 0.05
+method = "buffer"
+sample_period_s = 0.01
+[[block]]
+name = "rl"
+type = "rate_limit"
+input = "u"
+rising = 2.0
+[[block]]
+name = "lag"
+type = "lag"
+input = "rl"
+tau_s = 0.1
+[[block]]
+name = "int"
+type = "integrator"
+input = "u"
+min = -0.1
+max = 0.1
+[[block]]
+name = "bl"
+type = "backlash"
+input = "zoh"
+width = 0.1
+[[block]]
+name = "lag2"
+type = "lag"
+input = "buf"
+tau_s = 0.05
+"#,
+    )
+    .unwrap();
+    std::fs::write(dir.join("s.toml"), "[run]\nname = \"b\"\ndt_s = 0.01\nt_end_s = 3.0\n[[node]]\nname = \"src\"\ndiscipline = \"fcs\"\nmodule = \"diagram\"\n[node.params]\ndiagram = \"src.toml\"\n[[node]]\nname = \"dut\"\ndiscipline = \"fcs\"\nmodule = \"diagram\"\ninputs = { src = \"src/t\" }\n[node.params]\ndiagram = \"dut.toml\"\n").unwrap();
+    // The hashes the code gave before sampled parts existed (commit 93d579a~1, run
+    // with this test): the same bits at every stage of every step.
+    assert_eq!(bits_of(&dir.join("s.toml")), (5430375252953042978, 2402));
+    assert_eq!(
+        bits_of(&root.join("configs/scenarios/fcs_f16_open_loop.toml")),
+        (15156348812452581505, 32004)
+    );
+}
