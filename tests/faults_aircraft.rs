@@ -134,6 +134,16 @@ fn fault(scen: &Path, full: &(Recording, u64), dir: &Path, victim: &str, sig: Si
         if detect.is_none() && victim != "clock" && g.stderr("clock").contains("aborting") {
             detect = Some(t.elapsed());
         }
+        // The coordinator itself: detected when the first of the others says it is
+        // gone (each exits right after; every one gone is the GONE bound).
+        if detect.is_none()
+            && victim == "clock"
+            && others
+                .iter()
+                .any(|n| g.stderr(n).contains("the coordinator went"))
+        {
+            detect = Some(t.elapsed());
+        }
         if others.iter().all(|n| !g.running(n)) {
             gone = Some(t.elapsed());
         }
