@@ -163,6 +163,8 @@ struct Seen {
     wait: Option<WaitState>,
     last_heard: Option<Instant>,
     alive: bool,
+    /// Its liveliness token was there and went away.
+    dropped: bool,
 }
 
 /// Runs the coordinator of `scenario` as run `run_id`.
@@ -202,6 +204,7 @@ pub fn run_coordinator(
                     wait: None,
                     last_heard: None,
                     alive: false,
+                    dropped: false,
                 },
             )
         })
@@ -304,6 +307,7 @@ fn pump(ep: &mut Endpoint, seen: &mut BTreeMap<String, Seen>, timeout: Duration)
             }
             Event::Alive { name, present } => {
                 if let Some(s) = seen.get_mut(&name) {
+                    s.dropped |= s.alive && !present;
                     s.alive = present;
                     if present {
                         s.last_heard.get_or_insert_with(Instant::now);
@@ -438,14 +442,21 @@ fn coordinate(
         }
         // One that was there and went (its token dropped, or silent for the hang
         // timeout) will not come back: waiting for the join timeout would only hide it.
+        // A heartbeat may arrive before the token it follows (they travel apart): a
+        // token not seen yet is not a dropped one.
         let now = Instant::now();
         if let Some((n, s)) = seen.iter().find(|(_, s)| {
-            s.last_heard
-                .is_some_and(|h| !s.alive || now.duration_since(h) > opts.hang_timeout)
+            s.dropped
+                || s.last_heard
+                    .is_some_and(|h| now.duration_since(h) > opts.hang_timeout)
         }) {
             return Err(anyhow!(
                 "node '{n}' {} while nodes were joining",
-                if s.alive { "stopped answering" } else { "died" }
+                if s.dropped {
+                    "died"
+                } else {
+                    "stopped answering"
+                }
             ));
         }
         if seen
