@@ -24,4 +24,17 @@ fi
 mkdir -p "$dest"
 cp -r "${srcs[0]}/Cargo.toml" "${srcs[0]}/README.md" "${srcs[0]}/src" "$dest/"
 patch -p1 -d "$dest" < "$here/zenoh-link-tls-2557.patch"
+# A path dependency's lints are not capped as a crates.io one's are: silence the
+# deprecation warnings of the published source (rustls APIs deprecated after it was
+# written) so that a build of the workspace is quiet (see its VENDORED.md).
+cat >> "$dest/Cargo.toml" <<'LINTS'
+
+# Added by asesim (configs/tls/vendor-zenoh-link-tls.sh): the published 1.10.2 source
+# calls rustls APIs that rustls 0.23.3x deprecated (ring::default_provider,
+# ServerConfig/ClientConfig::builder*, WebPkiClientVerifier::builder); crates.io
+# dependencies have their lints capped by cargo, a path dependency does not, so
+# without this every build of the workspace printed 7 warnings. Behaviour unchanged.
+[lints.rust]
+deprecated = "allow"
+LINTS
 echo "vendor-zenoh-link-tls: $dest (zenoh-link-tls 1.10.2 + the fix of zenoh issue 2557)"
