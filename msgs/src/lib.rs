@@ -43,6 +43,7 @@ mod elastic;
 mod fcs;
 mod flight;
 mod oscillator;
+mod record;
 mod topics;
 
 pub use aircraft::{ControlInputs, Gust, PilotCommands, StripLoads, StripMotion};
@@ -53,6 +54,7 @@ pub use elastic::{ElasticAcceleration, ElasticMotion};
 pub use fcs::FcsSignals;
 pub use flight::{AeroLoads, BodyAccelerations, EngineOutput, RigidBodyState};
 pub use oscillator::{Force1D, MassState};
+pub use record::{Join, RecordBatch, RecordBatchWriter, RecordItem};
 pub use topics::{key, valid_name, Topic};
 
 use serde::{Deserialize, Serialize};
@@ -191,6 +193,8 @@ payloads! {
     ElasticAcceleration,
     HopFigures,
     WaitState,
+    Join,
+    RecordBatch,
 }
 
 /// Appends every number in the JSON form of a payload to `out`, named by its path

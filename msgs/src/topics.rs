@@ -9,6 +9,8 @@
 //! | every output of a node         | `asesim/{run}/data/{node}/**`             |
 //! | every output of one stage      | `asesim/{run}/data/*/*/{stage}`           |
 //! | every output of the run        | `asesim/{run}/data/**`                    |
+//! | a node's record batches  | `asesim/{run}/rec/{node}`             |
+//! | every record batch       | `asesim/{run}/rec/*`                  |
 //! | coordinator commands     | `asesim/{run}/ctl`                    |
 //! | a node's heartbeat       | `asesim/{run}/status/{node}`          |
 //! | every heartbeat          | `asesim/{run}/status/*`               |
@@ -42,6 +44,10 @@ pub enum Topic<'a> {
         stage: u8,
     },
     AllData,
+    Records {
+        node: &'a str,
+    },
+    AllRecords,
     Control,
     Status {
         node: &'a str,
@@ -68,6 +74,8 @@ pub fn key(run: &str, topic: Topic<'_>) -> String {
         Topic::NodeData { node } => format!("asesim/{run}/data/{node}/**"),
         Topic::StageData { stage } => format!("asesim/{run}/data/*/*/{stage}"),
         Topic::AllData => format!("asesim/{run}/data/**"),
+        Topic::Records { node } => format!("asesim/{run}/rec/{node}"),
+        Topic::AllRecords => format!("asesim/{run}/rec/*"),
         Topic::Control => format!("asesim/{run}/ctl"),
         Topic::Status { node } => format!("asesim/{run}/status/{node}"),
         Topic::AllStatus => format!("asesim/{run}/status/*"),

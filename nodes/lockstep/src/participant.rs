@@ -192,6 +192,11 @@ impl Participant {
         self.granted = up_to_step.min(self.last_step);
     }
 
+    /// Whether it waits for a grant (the next step is not granted yet).
+    pub fn awaits_grant(&self) -> bool {
+        !self.finished && self.stage == 1 && self.step > self.granted
+    }
+
     /// Allows steps up to `up_to_step` to begin as far as the runner is concerned;
     /// a step begins when both the grant and this cap allow it.
     pub fn cap(&mut self, up_to_step: u64) {

@@ -314,7 +314,12 @@ fn pump(ep: &mut Endpoint, seen: &mut BTreeMap<String, Seen>, timeout: Duration)
                     }
                 }
             }
-            Event::Data { .. } | Event::Control(_) | Event::Hello(_) | Event::Wake => {}
+            Event::Data { .. }
+            | Event::Control(_)
+            | Event::Hello(_)
+            | Event::Batching(_)
+            | Event::Records { .. }
+            | Event::Wake => {}
         }
         ev = ep.rx.try_recv().ok();
     }

@@ -27,7 +27,10 @@ use crate::watch::CoordinatorWatch;
 use crate::wire::SealedPublisher;
 use anyhow::{anyhow, bail, Result};
 use lockstep::{Outgoing, Participant, Progress, Scenario};
-use msgs::{decode_stamped, encode_into, key, Control, HopFigures, NodePhase, Payload, Topic};
+use msgs::{
+    decode_stamped, encode_into, key, Control, HopFigures, NodePhase, Payload, RecordBatchWriter,
+    Topic,
+};
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::atomic::Ordering;
 use std::sync::mpsc::Sender;
@@ -135,6 +138,7 @@ pub fn run_nodes(
         let Some(ident) = ep.identity(mi).cloned() else {
             bail!("node '{name}': no identity");
         };
+        let records = ep.publisher(&key(run_id, Topic::Records { node: name }))?;
         ident.set_port_labels(
             info.sources
                 .iter()
@@ -149,6 +153,8 @@ pub fn run_nodes(
             ident,
             finished: false,
             reported: false,
+            records,
+            batch: RecordBatchWriter::new(),
         });
     }
     for (mi, name) in nodes.iter().enumerate() {
@@ -177,6 +183,7 @@ pub fn run_nodes(
         m.internal = r;
     }
     let providers: BTreeSet<String> = external.keys().map(|(n, _)| n.clone()).collect();
+    let batch_steps = record_batch_steps()?;
     let label = nodes.join("+");
     let core = Arc::new(Mutex::new(Core {
         run: run_id.to_owned(),
@@ -191,6 +198,9 @@ pub fn run_nodes(
         fig: Figures::default(),
         t_start: None,
         t_end: None,
+        record_stages: scenario.file.record.stages,
+        batch_steps,
+        batch_buf: Vec::new(),
     }));
 
     for p in &providers {
@@ -228,7 +238,7 @@ pub fn run_nodes(
     ep.subscribe_control()?;
     ep.watch_alive(Some(COORDINATOR))?;
     let mut watch = CoordinatorWatch::subscribe(&mut ep)?;
-    let mut hello = Hello::new(&ep, providers)?;
+    let mut hello = Hello::announcing(&ep, providers, batch_steps > 0)?;
     ep.declare_alive()?;
     ep.start_heartbeat()?;
 
@@ -242,6 +252,10 @@ pub fn run_nodes(
         // position this report carries is where the node stopped.
         if let Ok(mut c) = core.lock() {
             c.failure.get_or_insert_with(|| msg.clone());
+            // What it has computed is sound: the recorder keeps its complete steps.
+            for i in 0..c.members.len() {
+                let _ = c.flush_records(i);
+            }
         }
         for id in ep.identities() {
             id.set_phase(NodePhase::Failed, Some(msg.clone()));
@@ -271,6 +285,10 @@ struct Member {
     finished: bool,
     /// Its figures and `Done` have been published.
     reported: bool,
+    /// Its record batches' publisher (`asesim/{run}/rec/{node}`) and the batch being
+    /// filled.
+    records: SealedPublisher,
+    batch: RecordBatchWriter,
 }
 
 /// The process's counts, for [`HopFigures`].
@@ -300,6 +318,37 @@ struct Core {
     fig: Figures,
     t_start: Option<Instant>,
     t_end: Option<Instant>,
+    /// The recorder records every stage (`[record] stages`), not stage 1 alone.
+    record_stages: bool,
+    /// A record batch is sent when it holds this many steps (or [`BATCH_BYTES`]).
+    batch_steps: u64,
+    /// Scratch: a record batch's envelope.
+    batch_buf: Vec<u8>,
+}
+
+/// A record batch is sent before it would pass this many bytes: well inside one of
+/// zenoh's 64 KiB batches, so that it is never fragmented.
+const BATCH_BYTES: usize = 48 * 1024;
+
+/// Steps per record batch unless `ASESIM_RECORD_BATCH_STEPS` says otherwise
+/// (BENCHMARKS.md "Record batches": the recorder's share of a distributed step falls
+/// from about a third to a few percent at 8).
+pub const RECORD_BATCH_STEPS: u64 = 8;
+
+/// `ASESIM_RECORD_BATCH_STEPS` (0..=64), else [`RECORD_BATCH_STEPS`]: how many steps of
+/// recorded outputs a node sends the recorder at once. More steps, fewer messages; a
+/// node killed loses the steps of its unsent batch (the recording ends before them).
+/// 0: no batches, the recorder takes the node's data keys (as a node that does not
+/// know batches is recorded): the same file, for measuring the difference.
+fn record_batch_steps() -> Result<u64> {
+    const VAR: &str = "ASESIM_RECORD_BATCH_STEPS";
+    match std::env::var(VAR) {
+        Err(_) => Ok(RECORD_BATCH_STEPS),
+        Ok(v) => match v.parse::<u64>() {
+            Ok(n) if n <= 64 => Ok(n),
+            _ => bail!("{VAR}={v}: expected a whole number of steps from 0 to 64"),
+        },
+    }
 }
 
 fn now_ns() -> u64 {
@@ -455,7 +504,14 @@ impl Core {
                 m.ident.set_position(step, stage);
                 m.ident.set_missing(m.part.missing_mask());
                 m.ident.set_sent(m.part.published_mask());
-                if progress == Progress::Finished && !m.finished {
+                let done = progress == Progress::Finished && !m.finished;
+                if done || m.part.awaits_grant() {
+                    // Nothing more until the coordinator's word: what it has must not
+                    // wait in the batch (the recorder, and a paced run's viewer).
+                    publish += self.flush_records(i)?;
+                }
+                let m = &mut self.members[i];
+                if done {
                     m.finished = true;
                     moved = true;
                     let _ = self.wake.send(Event::Wake);
@@ -481,7 +537,19 @@ impl Core {
 
     /// Encodes and publishes one output; returns the time spent in zenoh's `put`.
     fn publish(&mut self, member: usize, o: &Outgoing) -> Result<Duration> {
-        let m = &self.members[member];
+        let t = Instant::now();
+        let recorded = self.batch_steps > 0 && (o.stage == 1 || self.record_stages);
+        if recorded {
+            let b = &self.members[member].batch;
+            let full = b
+                .first_step()
+                .is_some_and(|f| o.step >= f.saturating_add(self.batch_steps))
+                || b.bytes() >= BATCH_BYTES;
+            if full {
+                self.flush_records(member)?;
+            }
+        }
+        let m = &mut self.members[member];
         let Some(p) = m
             .pubs
             .get(o.port)
@@ -494,21 +562,39 @@ impl Core {
                 o.stage
             );
         };
-        let t = Instant::now();
         let run = &self.run;
         let attachment = self.hop_timing.then(|| now_ns().to_le_bytes().to_vec());
-        // Encoded into the publisher's own buffer, sealed, handed to zenoh.
+        let port = &m.part.outputs()[o.port].name;
+        let batch = &mut m.batch;
+        // Encoded into the publisher's own buffer, sealed, handed to zenoh; the same
+        // envelope goes into the record batch.
         p.put_with(
-            |buf| encode_into(run, o.step, o.stage, &o.payload, buf),
+            |buf| {
+                encode_into(run, o.step, o.stage, &o.payload, buf);
+                if recorded {
+                    batch.push(port, o.step, buf);
+                }
+            },
             attachment,
         )
-        .map_err(|e| {
-            anyhow!(
-                "{}: publish output {}: {e}",
-                m.part.name(),
-                m.part.outputs()[o.port].name
-            )
-        })?;
+        .map_err(|e| anyhow!("{}: publish output {port}: {e}", m.part.name()))?;
+        self.fig.publications += 1;
+        Ok(t.elapsed())
+    }
+
+    /// Sends member `member`'s record batch, if it holds anything; returns the time
+    /// spent in zenoh's `put`.
+    fn flush_records(&mut self, member: usize) -> Result<Duration> {
+        let m = &mut self.members[member];
+        if m.batch.is_empty() {
+            return Ok(Duration::ZERO);
+        }
+        let t = Instant::now();
+        m.batch.encode_into(&self.run, &mut self.batch_buf);
+        m.records
+            .put(&self.batch_buf)
+            .map_err(|e| anyhow!("{}: publish its record batch: {e}", m.part.name()))?;
+        m.batch.clear();
         self.fig.publications += 1;
         Ok(t.elapsed())
     }
@@ -621,7 +707,11 @@ fn serve(
         while let Some(e) = ev {
             match e {
                 Event::Hello(node) => hello.heard_from(&node),
-                Event::Data { .. } | Event::Status(_) | Event::Wake => {}
+                Event::Data { .. }
+                | Event::Batching(_)
+                | Event::Records { .. }
+                | Event::Status(_)
+                | Event::Wake => {}
                 Event::Control(bytes) => match decode_control(&run, &bytes)? {
                     Control::Start { granted_step, .. } => {
                         if !started && hello.complete() {

@@ -4,7 +4,7 @@
 use crate::session::{
     decode_control, decode_for_run, Endpoint, Event, Hello, ZenohArgs, COORDINATOR, RECORDER,
 };
-use anyhow::{bail, Result};
+use anyhow::{anyhow, bail, Result};
 use lockstep::Scenario;
 use msgs::{Control, HopFigures, NodePhase};
 use recorder::{Ending, Recorder, RunMeta};
@@ -182,6 +182,35 @@ fn log_leaves(rec: &mut Recorder, scenario: &Scenario) {
     }
 }
 
+/// The recording is complete: the run's figures and the leave events.
+fn finish(rec: &mut Recorder, scenario: &Scenario, counts: &mut HopFigures, t0: Option<Instant>) {
+    if let Some(t0) = t0 {
+        counts.running_ns = t0.elapsed().as_nanos() as u64;
+    }
+    log_leaves(rec, scenario);
+}
+
+/// Records every item of `node`'s record batch (envelope bytes `bytes`), each checked
+/// as the same message on its data key would be.
+fn record_batch(rec: &mut Recorder, run: &str, node: &str, bytes: &[u8]) -> Result<()> {
+    let what = format!("record batch of {node}");
+    let env = decode_for_run(run, bytes, &what)?;
+    let msgs::Payload::RecordBatch(batch) = env.payload else {
+        bail!(
+            "{what}: a {} payload, not a RecordBatch",
+            env.payload.kind().name()
+        );
+    };
+    for (port, item) in batch.decoded(run) {
+        let Some(ch) = rec.channel(node, port) else {
+            bail!("{what}: no recorded output '{port}' of node '{node}'");
+        };
+        let m = item.map_err(|e| anyhow!("{what}: its message of {node}/{port}: {e}"))?;
+        rec.record(ch, m.step, m.stage, &m.payload)?;
+    }
+    Ok(())
+}
+
 fn serve(
     ep: &mut Endpoint,
     rec: &mut Recorder,
@@ -195,6 +224,8 @@ fn serve(
     let mut abort: Option<(String, Instant)> = None;
     let mut t_start: Option<Instant> = None;
     let mut coordinator_seen = false;
+    // The nodes whose hello says they send record batches.
+    let mut batching: BTreeSet<String> = BTreeSet::new();
     loop {
         if ep.signalled.load(Ordering::Relaxed) {
             bail!("recorder stopped by a signal");
@@ -223,8 +254,17 @@ fn serve(
         while let Some(e) = ev {
             match e {
                 Event::Hello(node) => hello.heard_from(&node),
+                Event::Batching(node) => {
+                    // Its hello says it sends record batches: zenoh need no longer send
+                    // us its data keys (what comes before the undeclaration is ignored).
+                    if scenario.node(&node).is_some() && batching.insert(node.clone()) {
+                        ep.unsubscribe_recorded(&node);
+                    }
+                }
                 Event::Data { node, port, bytes } => {
-                    if let Some(ch) = rec.channel(&node, &port) {
+                    if batching.contains(&node) {
+                        counts.unused_deliveries += 1;
+                    } else if let Some(ch) = rec.channel(&node, &port) {
                         let t = Instant::now();
                         let env =
                             decode_for_run(run, &bytes, &format!("message on {node}/{port}"))?;
@@ -236,12 +276,23 @@ fn serve(
                         rec.record(ch, env.step, env.stage, &env.payload)?;
                         counts.compute_ns += t.elapsed().as_nanos() as u64;
                         if rec.is_complete() {
-                            if let Some(t0) = t_start {
-                                counts.running_ns = t0.elapsed().as_nanos() as u64;
-                            }
-                            log_leaves(rec, scenario);
-                            return Ok(());
+                            return Ok(finish(rec, scenario, counts, t_start));
                         }
+                    }
+                }
+                Event::Records { node, bytes } => {
+                    if !batching.contains(&node) {
+                        bail!(
+                            "record batch of '{node}', which did not say in its hello that it \
+                             sends them (its data keys are recorded)"
+                        );
+                    }
+                    let t = Instant::now();
+                    counts.deliveries += 1;
+                    record_batch(rec, run, &node, &bytes)?;
+                    counts.compute_ns += t.elapsed().as_nanos() as u64;
+                    if rec.is_complete() {
+                        return Ok(finish(rec, scenario, counts, t_start));
                     }
                 }
                 Event::Control(bytes) => match decode_control(run, &bytes)? {

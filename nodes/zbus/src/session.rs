@@ -4,8 +4,11 @@
 
 use crate::wire::{run_key, SealedPublisher, Wire};
 use anyhow::{anyhow, bail, Context, Result};
-use msgs::{decode, encode, key, Control, Envelope, NodePhase, Payload, Status, Topic, WaitState};
-use std::collections::BTreeSet;
+use msgs::{
+    decode, encode, key, Control, Envelope, Join, NodePhase, Payload, Stamped, Status, Topic,
+    WaitState,
+};
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicU8, Ordering};
 use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
@@ -158,6 +161,14 @@ pub enum Event {
     },
     /// A hello from `node` (the join handshake).
     Hello(String),
+    /// `node`'s hello says its recorded outputs come in record batches (sent before
+    /// its [`Event::Hello`]; the recorder's subscription only).
+    Batching(String),
+    /// A record batch of `node` (`msgs::RecordBatch`), the envelope's bytes.
+    Records {
+        node: String,
+        bytes: Vec<u8>,
+    },
     Control(Vec<u8>),
     Status(Vec<u8>),
     /// A liveliness token appeared or went away.
@@ -357,6 +368,9 @@ pub struct Endpoint {
     stop: Arc<AtomicBool>,
     heartbeat: Option<JoinHandle<()>>,
     keep: Vec<Box<dyn std::any::Any + Send>>,
+    /// The recorder's subscriptions to each node's data keys, dropped (undeclared)
+    /// when the node says it sends record batches.
+    recorded: BTreeMap<String, Vec<Box<dyn std::any::Any + Send>>>,
     /// Whether the process was asked to stop by a signal.
     pub signalled: Arc<AtomicBool>,
 }
@@ -392,6 +406,7 @@ impl Endpoint {
             stop: Arc::new(AtomicBool::new(false)),
             heartbeat: None,
             keep: Vec::new(),
+            recorded: BTreeMap::new(),
             signalled,
         };
         ep.add_identity(name)?;
@@ -458,13 +473,50 @@ impl Endpoint {
         for (node, port) in channels {
             for &stage in stages {
                 let k = key(&self.run_id, Topic::Data { node, port, stage });
-                self.subscribe_data(&k)?;
+                let sub = self.subscribe_data(&k)?;
+                self.recorded.entry(node.clone()).or_default().push(sub);
             }
         }
-        self.subscribe_data(&key(&self.run_id, Topic::AllHellos))
+        let hellos = self.subscribe_data(&key(&self.run_id, Topic::AllHellos))?;
+        self.keep.push(hellos);
+        self.subscribe_records()
     }
 
-    fn subscribe_data(&mut self, k: &str) -> Result<()> {
+    /// Undeclares the recorder's subscriptions to `node`'s data keys (it sends record
+    /// batches): zenoh then no longer sends this process its outputs.
+    pub fn unsubscribe_recorded(&mut self, node: &str) {
+        self.recorded.remove(node);
+    }
+
+    /// Subscribes to every node's record batches, through the event channel.
+    fn subscribe_records(&mut self) -> Result<()> {
+        let tx = self.tx.clone();
+        let wire = Arc::clone(&self.wire);
+        let prefix = format!("asesim/{}/rec/", self.run_id);
+        let k = key(&self.run_id, Topic::AllRecords);
+        let sub = self
+            .session
+            .declare_subscriber(&k)
+            .callback(move |s| {
+                let ke = s.key_expr().as_str();
+                let bytes = s.payload().to_bytes();
+                let Some(env) = wire.open(ke, &bytes) else {
+                    return;
+                };
+                if let Some(node) = ke.strip_prefix(&prefix) {
+                    let _ = tx.send(Event::Records {
+                        node: node.to_owned(),
+                        bytes: env.to_vec(),
+                    });
+                }
+            })
+            .wait()
+            .map_err(|e| self.zerr(&format!("subscribe to {k}"), e))?;
+        self.keep.push(Box::new(sub));
+        Ok(())
+    }
+
+    fn subscribe_data(&mut self, k: &str) -> Result<Box<dyn std::any::Any + Send>> {
         let tx = self.tx.clone();
         let run = self.run_id.clone();
         let wire = Arc::clone(&self.wire);
@@ -479,6 +531,17 @@ impl Endpoint {
                 };
                 if let Some((node, port)) = data_key(&run, ke) {
                     let ev = if port == HELLO_PORT {
+                        // A hello that says its sender batches what it records; any
+                        // other hello (a Status, from a node that does not) is only heard.
+                        if let Ok(Stamped {
+                            payload: Payload::Join(j),
+                            ..
+                        }) = msgs::decode_stamped(env, &run)
+                        {
+                            if j.record_batches && j.node == node {
+                                let _ = tx.send(Event::Batching(node.clone()));
+                            }
+                        }
                         Event::Hello(node)
                     } else {
                         Event::Data {
@@ -492,8 +555,7 @@ impl Endpoint {
             })
             .wait()
             .map_err(|e| self.zerr(&format!("subscribe to {k}"), e))?;
-        self.keep.push(Box::new(sub));
-        Ok(())
+        Ok(Box::new(sub))
     }
 
     /// Subscribes to the hellos of `node`.
@@ -772,6 +834,8 @@ pub struct Hello {
     pub expected: BTreeSet<String>,
     pub heard: BTreeSet<String>,
     next: Instant,
+    /// Said in each hello ([`Join::record_batches`]).
+    record_batches: bool,
 }
 
 impl std::fmt::Debug for Hello {
@@ -787,7 +851,18 @@ impl std::fmt::Debug for Hello {
 pub const HELLO_PERIOD: Duration = Duration::from_millis(50);
 
 impl Hello {
+    /// Hellos that do not announce record batches (the coordinator, the recorder).
     pub fn new(ep: &Endpoint, expected: BTreeSet<String>) -> Result<Self> {
+        Self::announcing(ep, expected, false)
+    }
+
+    /// Hellos that say (`record_batches`) whether this process's participants send
+    /// their recorded outputs in record batches.
+    pub fn announcing(
+        ep: &Endpoint,
+        expected: BTreeSet<String>,
+        record_batches: bool,
+    ) -> Result<Self> {
         let publishers = ep
             .identities
             .iter()
@@ -798,6 +873,7 @@ impl Hello {
             expected,
             heard: BTreeSet::new(),
             next: Instant::now(),
+            record_batches,
         })
     }
 
@@ -805,12 +881,15 @@ impl Hello {
     pub fn tick(&mut self, ep: &Endpoint) -> Result<()> {
         if Instant::now() >= self.next {
             for (p, id) in self.publishers.iter().zip(&ep.identities) {
-                let s = id.status();
+                let join = Join {
+                    node: id.name.clone(),
+                    record_batches: self.record_batches,
+                };
                 p.put(&encode(&Envelope::new(
                     &ep.run_id,
                     0,
                     0,
-                    Payload::Status(s),
+                    Payload::Join(join),
                 )))
                 .map_err(|e| anyhow!("{}: publish hello: {e}", id.name))?;
             }
