@@ -12,6 +12,10 @@ if ! command -v ip >/dev/null 2>&1; then
     fi
 fi
 python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ignore -r tests/requirements.txt
+# The Python node kit, installed as a user installs it (`pip install ./python`), and its
+# unit tests (tests/foreign_node.rs runs its nodes against the Rust ones).
+python3 -m pip install --quiet --disable-pip-version-check --root-user-action=ignore ./python
+python3 -m pytest -q -p no:cacheprovider python/tests
 # The official Foxglove schemas (npm), for the tests that validate recordings against
 # them: installed once here, not by several tests at once (concurrent `npm ci` into one
 # folder corrupts it).
