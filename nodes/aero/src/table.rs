@@ -1,4 +1,6 @@
-//! N-dimensional tables (1-D to 4-D) with multilinear interpolation.
+//! The aerodynamic and engine tables: config, checks and variables; the interpolation
+//! itself is the shared [`tables`] crate (one implementation for the aerodynamics, the
+//! engine and the flight-control lookups), 1-D to 4-D, multilinear.
 //!
 //! Each axis finds its cell in one of two ways, chosen at load:
 //! - equally spaced breakpoints: the paper's direct index (Eq. 23),
@@ -14,25 +16,7 @@ use lockstep::ConfigError;
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::Path;
-
-/// The largest number of axes a table may have.
-pub const MAX_DIMS: usize = 4;
-
-/// What a table does outside its breakpoints.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Extrapolation {
-    Linear,
-    Clamp,
-}
-
-/// One extrapolation for the whole table, or one per axis.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(untagged)]
-pub enum ExtrapolationSpec {
-    One(Extrapolation),
-    PerAxis(Vec<Extrapolation>),
-}
+pub use tables::{Extrapolation, ExtrapolationSpec, MAX_DIMS, MAX_TABLE_VALUES};
 
 /// A table in config.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -52,102 +36,40 @@ pub struct TableConfig {
     pub values: toml::Value,
 }
 
-#[derive(Debug, Clone, PartialEq)]
-struct Axis {
-    var: Var,
-    bp: Vec<f64>,
-    /// (x0, 1/dx) when equally spaced.
-    uniform: Option<(f64, f64)>,
-    extrap: Extrapolation,
-}
-
-impl Axis {
-    /// The cell index and the weight of its upper corner.
-    #[inline]
-    fn locate(&self, x: f64) -> (usize, f64) {
-        let n = self.bp.len();
-        let x = match self.extrap {
-            Extrapolation::Clamp => x.clamp(self.bp[0], self.bp[n - 1]),
-            Extrapolation::Linear => x,
-        };
-        if let Some((x0, inv_dx)) = self.uniform {
-            // Eq. 23: the index by arithmetic, limited to the table's intervals.
-            let s = (x - x0) * inv_dx;
-            // `as usize` truncates and saturates (negative and NaN give 0): with the
-            // limit to 0..=n-2 this is Eq. 23's INT and its end rules.
-            let j = (s as usize).min(n - 2);
-            (j, s - j as f64)
-        } else {
-            let j = self
-                .bp
-                .partition_point(|&b| b <= x)
-                .saturating_sub(1)
-                .min(n - 2);
-            (j, (x - self.bp[j]) / (self.bp[j + 1] - self.bp[j]))
-        }
-    }
-}
-
-/// A loaded, checked table.
+/// A loaded, checked table: the shared [`tables::Grid`] and the variable of each axis.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Table {
     pub name: String,
-    axes: Vec<Axis>,
-    values: Vec<f64>,
-    strides: Vec<usize>,
+    vars: Vec<Var>,
+    grid: tables::Grid,
 }
 
 impl Table {
     /// The variables of the axes, slowest first.
     pub fn vars(&self) -> impl Iterator<Item = Var> + '_ {
-        self.axes.iter().map(|a| a.var)
+        self.vars.iter().copied()
+    }
+
+    /// The interpolation grid (breakpoints, extrapolation, values).
+    pub fn grid(&self) -> &tables::Grid {
+        &self.grid
     }
 
     /// The value at the axis variables' values in `vals` (indexed by [`Var`]).
     #[inline]
     pub fn eval(&self, vals: &[f64]) -> f64 {
-        // Fast paths for the common 1-D and 2-D tables; the general N-D loop below.
-        match self.axes.as_slice() {
-            [a] => {
-                let (j, t) = a.locate(vals[a.var as usize]);
-                return self.values[j] + t * (self.values[j + 1] - self.values[j]);
-            }
-            [a, b] => {
-                let (i, u) = a.locate(vals[a.var as usize]);
-                let (j, t) = b.locate(vals[b.var as usize]);
-                let r0 = i * self.strides[0] + j;
-                let r1 = r0 + self.strides[0];
-                let v = &self.values;
-                let lo = v[r0] + t * (v[r0 + 1] - v[r0]);
-                let hi = v[r1] + t * (v[r1 + 1] - v[r1]);
-                return lo + u * (hi - lo);
-            }
-            _ => {}
-        }
-        let d = self.axes.len();
-        let mut idx = [0usize; MAX_DIMS];
-        let mut w = [0.0f64; MAX_DIMS];
-        for (k, a) in self.axes.iter().enumerate() {
-            let (j, t) = a.locate(vals[a.var as usize]);
-            idx[k] = j;
-            w[k] = t;
-        }
-        let base: usize = (0..d).map(|k| idx[k] * self.strides[k]).sum();
-        let mut sum = 0.0;
-        for corner in 0..(1usize << d) {
-            let mut wt = 1.0;
-            let mut off = base;
-            for (k, (&wk, &sk)) in w.iter().zip(self.strides.iter()).enumerate() {
-                if corner >> k & 1 == 1 {
-                    wt *= wk;
-                    off += sk;
-                } else {
-                    wt *= 1.0 - wk;
-                }
-            }
-            sum += wt * self.values[off];
-        }
-        sum
+        self.grid.eval_by(|k| vals[self.vars[k] as usize])
+    }
+
+    /// The first axis whose variable (in `vals`, indexed by [`Var`]) lies outside its
+    /// breakpoints: the variable, its value and the breakpoints' range.
+    pub fn first_outside(&self, vals: &[f64]) -> Option<(Var, f64, f64, f64)> {
+        self.grid
+            .first_outside_by(|k| vals[self.vars[k] as usize])
+            .map(|(k, x)| {
+                let (lo, hi) = self.grid.axes()[k].range();
+                (self.vars[k], x, lo, hi)
+            })
     }
 
     /// Builds a table from config, checking it; errors name the file and `tables.<name>`.
@@ -166,17 +88,12 @@ impl Table {
                 format!("a table has 1 to {MAX_DIMS} axes, got {d}"),
             ));
         }
-        let extraps = match &c.extrapolate {
-            ExtrapolationSpec::One(e) => vec![*e; d],
-            ExtrapolationSpec::PerAxis(v) if v.len() == d => v.clone(),
-            ExtrapolationSpec::PerAxis(v) => {
-                return Err(err(
-                    "extrapolate",
-                    format!("{} entries for {d} axes", v.len()),
-                ))
-            }
-        };
+        let extraps = c
+            .extrapolate
+            .per_axis(d)
+            .map_err(|m| err("extrapolate", m))?;
         let mut axes = Vec::with_capacity(d);
+        let mut vars = Vec::with_capacity(d);
         for (k, vname) in c.axes.iter().enumerate() {
             let var = Var::from_name(vname)
                 .filter(|v| v.is_table_argument())
@@ -221,20 +138,12 @@ impl Table {
                     ),
                 ));
             }
-            let dx = bp[1] - bp[0];
-            let uniform = bp
-                .windows(2)
-                .all(|p| ((p[1] - p[0]) - dx).abs() <= 1e-12 * dx.abs().max(bp[0].abs()))
-                .then_some((bp[0], 1.0 / dx));
-            axes.push(Axis {
-                var,
-                bp,
-                uniform,
-                extrap: extraps[k],
-            });
+            let axis = tables::Axis::new(bp, extraps[k]).map_err(|m| err("breakpoints", m))?;
+            vars.push(var);
+            axes.push(axis);
         }
         let mut values = Vec::new();
-        let counts: Vec<usize> = axes.iter().map(|a| a.bp.len()).collect();
+        let counts: Vec<usize> = axes.iter().map(|a| a.breakpoints().len()).collect();
         // The product of the counts can overflow: bounded before it is used.
         let total = counts
             .iter()
@@ -264,15 +173,11 @@ impl Table {
                 ),
             ));
         }
-        let mut strides = vec![1usize; d];
-        for k in (0..d.saturating_sub(1)).rev() {
-            strides[k] = strides[k + 1] * counts[k + 1];
-        }
+        let grid = tables::Grid::new(axes, values).map_err(|m| err("values", m))?;
         Ok(Self {
             name: name.to_owned(),
-            axes,
-            values,
-            strides,
+            vars,
+            grid,
         })
     }
 }
@@ -314,9 +219,6 @@ fn flatten(
     Ok(())
 }
 
-/// The most values a table may hold (the product of its breakpoint counts).
-pub const MAX_TABLE_VALUES: usize = 10_000_000;
-
 /// Loads every table of a file.
 pub fn load_tables(
     tables: &BTreeMap<String, TableConfig>,
@@ -354,7 +256,7 @@ mod tests {
         let u = table("[breakpoints]\nalpha_deg = [0.0, 5.0, 10.0]\n[t]\naxes = [\"alpha_deg\"]\nextrapolate = \"linear\"\nvalues = [2.0, 17.0, 32.0]\n").unwrap();
         let n = table("[t]\naxes = [\"alpha_deg\"]\nbreakpoints = [[0.0, 4.0, 10.0]]\nextrapolate = \"linear\"\nvalues = [2.0, 14.0, 32.0]\n").unwrap();
         let c = table("[t]\naxes = [\"alpha_deg\"]\nbreakpoints = [[0.0, 4.0, 10.0]]\nextrapolate = \"clamp\"\nvalues = [2.0, 14.0, 32.0]\n").unwrap();
-        assert!(u.axes[0].uniform.is_some() && n.axes[0].uniform.is_none());
+        assert!(u.grid().axes()[0].is_uniform() && !n.grid().axes()[0].is_uniform());
         let mut vals = vec![0.0; Var::COUNT];
         for x in [-7.0, 0.0, 2.5, 4.0, 7.3, 10.0, 13.0] {
             vals[Var::AlphaDeg as usize] = x;
@@ -414,7 +316,7 @@ mod tests {
         }
         let text = format!("[t]\naxes = [\"alpha_deg\", \"beta_deg\", \"mach\", \"altitude_m\"]\nbreakpoints = [[0.0, 2.0], [-1.0, 0.0, 1.0], [0.0, 0.3, 1.0], [0.0, 5.0]]\nextrapolate = \"linear\"\nvalues = [{}]\n", l0.join(","));
         let t = table(&text).unwrap();
-        assert!(t.axes[2].uniform.is_none() && t.axes[1].uniform.is_some());
+        assert!(!t.grid().axes()[2].is_uniform() && t.grid().axes()[1].is_uniform());
         let mut vals = vec![0.0; Var::COUNT];
         for (a, b, m, h) in [
             (0.5, 0.5, 0.5, 2.5),

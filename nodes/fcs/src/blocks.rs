@@ -15,7 +15,6 @@
 //!   direct feedthrough (as Simulink's Rate Limiter, Backlash and Relay).
 
 use crate::linear::StateSpace;
-use crate::table::{interp1, interp2};
 use lockstep::{Ctx, STAGE_FRACTION};
 use nalgebra::DMatrix;
 
@@ -122,20 +121,17 @@ pub enum Kind {
     Product {
         divide: Vec<bool>,
     },
+    /// A table of the inputs (one axis per input, in order): the shared
+    /// [`tables::Grid`] of the aerodynamics.
     Lookup1 {
-        bp: Vec<f64>,
-        values: Vec<f64>,
+        table: tables::Grid,
     },
     Lookup2 {
-        bp1: Vec<f64>,
-        bp2: Vec<f64>,
-        values: Vec<f64>,
+        table: tables::Grid,
     },
     /// Inputs `[u, v]` (or `[u, v1, v2]`): `K(v) u`, `K` interpolated in a table.
     Schedule {
-        bp1: Vec<f64>,
-        bp2: Vec<f64>,
-        gains: Vec<f64>,
+        table: tables::Grid,
     },
 }
 
@@ -334,16 +330,8 @@ impl Kind {
                     .zip(u)
                     .fold(1.0, |acc, (&d, &v)| if d { acc / v } else { acc * v })
             }
-            Kind::Lookup1 { bp, values } => interp1(bp, values, u[0]),
-            Kind::Lookup2 { bp1, bp2, values } => interp2(bp1, bp2, values, u[0], u[1]),
-            Kind::Schedule { bp1, bp2, gains } => {
-                let k = if bp2.is_empty() {
-                    interp1(bp1, gains, u[1])
-                } else {
-                    interp2(bp1, bp2, gains, u[1], u[2])
-                };
-                k * u[0]
-            }
+            Kind::Lookup1 { table } | Kind::Lookup2 { table } => table.eval_by(|k| u[k]),
+            Kind::Schedule { table } => table.eval_by(|k| u[1 + k]) * u[0],
         }
     }
 

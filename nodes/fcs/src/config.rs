@@ -482,6 +482,11 @@ impl<'a> Fields<'a> {
             Some(v) => Err(self.err(key, format!("expected a string, got {}", v.type_str()))),
         }
     }
+    /// The `extrapolate` field of a table block with `d` axes (absent: clamp).
+    fn extrapolate(&mut self, d: usize) -> Result<Vec<crate::table::Extrapolation>, FcsError> {
+        let v = self.get("extrapolate");
+        crate::table::extrapolation(v, d).map_err(|m| self.err("extrapolate", m))
+    }
     fn bool_or(&mut self, key: &'static str, d: bool) -> Result<bool, FcsError> {
         match self.get(key) {
             None => Ok(d),
@@ -990,7 +995,10 @@ fn primitive(
                     format!("has {} values for {} breakpoints", values.len(), bp.len()),
                 ));
             }
-            (Kind::Lookup1 { bp, values }, i)
+            let ex = f.extrapolate(1)?;
+            let table =
+                crate::table::grid(vec![bp], values, &ex).map_err(|m| f.err("values", m))?;
+            (Kind::Lookup1 { table }, i)
         }
         "lookup_2d" => {
             let ins = f.refs("inputs")?;
@@ -1011,7 +1019,10 @@ fn primitive(
                     format!("must be {} rows of {} values", bp1.len(), bp2.len()),
                 ));
             }
-            (Kind::Lookup2 { bp1, bp2, values }, ins)
+            let ex = f.extrapolate(2)?;
+            let table =
+                crate::table::grid(vec![bp1, bp2], values, &ex).map_err(|m| f.err("values", m))?;
+            (Kind::Lookup2 { table }, ins)
         }
         "schedule" => {
             let mut ins = one(f)?;
@@ -1041,10 +1052,10 @@ fn primitive(
                         format!("has {} gains for {} breakpoints", gains.len(), bp.len()),
                     ));
                 }
+                let ex = f.extrapolate(1)?;
                 Kind::Schedule {
-                    bp1: bp,
-                    bp2: Vec::new(),
-                    gains,
+                    table: crate::table::grid(vec![bp], gains, &ex)
+                        .map_err(|m| f.err("gains", m))?,
                 }
             } else {
                 let bp1 = f.nums("breakpoints1")?;
@@ -1058,7 +1069,11 @@ fn primitive(
                         format!("must be {} rows of {} gains", bp1.len(), bp2.len()),
                     ));
                 }
-                Kind::Schedule { bp1, bp2, gains }
+                let ex = f.extrapolate(2)?;
+                Kind::Schedule {
+                    table: crate::table::grid(vec![bp1, bp2], gains, &ex)
+                        .map_err(|m| f.err("gains", m))?,
+                }
             };
             ins.extend(by);
             (kind, ins)

@@ -199,16 +199,26 @@ fn sampled_parts(flat: &Flat) -> Result<Vec<Option<usize>>, FcsError> {
     Ok(group_of)
 }
 
-/// Top-level property names of a message kind, from its JSON schema.
+/// Top-level property names of a message kind, from its JSON schema: its `properties`
+/// and the exact names (`^name$`) of its `patternProperties`, where msgs describes the
+/// fields that are arrays of arrays (the viewers' schema parsers refuse them).
 fn kind_fields(kind: PayloadKind) -> Vec<String> {
-    serde_json::from_str::<serde_json::Value>(&kind.json_schema())
-        .ok()
-        .and_then(|v| {
-            v.get("properties")
-                .and_then(|p| p.as_object())
-                .map(|o| o.keys().cloned().collect())
-        })
-        .unwrap_or_default()
+    let Ok(v) = serde_json::from_str::<serde_json::Value>(&kind.json_schema()) else {
+        return Vec::new();
+    };
+    let keys = |k: &str| -> Vec<String> {
+        v.get(k)
+            .and_then(|p| p.as_object())
+            .map(|o| o.keys().cloned().collect())
+            .unwrap_or_default()
+    };
+    let mut out = keys("properties");
+    out.extend(
+        keys("patternProperties")
+            .into_iter()
+            .map(|p| p.trim_start_matches('^').trim_end_matches('$').to_owned()),
+    );
+    out
 }
 
 fn parse_kind(file: &Path, field: &str, name: &str) -> Result<PayloadKind, FcsError> {
@@ -1018,7 +1028,7 @@ impl FcsModule {
         let m = bl.inputs.len();
         let mut d = DMatrix::zeros(1, m);
         match &bl.kind {
-            Kind::Schedule { bp1, bp2, gains } => {
+            Kind::Schedule { table } => {
                 if bl.inputs[1..].iter().any(|&s| on_path(s)) {
                     return Err(FcsError::new(&bl.file, &bl.name, "by", "the path runs through the scheduling variable itself; only the scheduled signal may be on the path"));
                 }
@@ -1026,11 +1036,7 @@ impl FcsModule {
                     .iter()
                     .map(|&s| value(s))
                     .collect::<Result<_, _>>()?;
-                d[(0, 0)] = if bp2.is_empty() {
-                    crate::table::interp1(bp1, gains, v[0])
-                } else {
-                    crate::table::interp2(bp1, bp2, gains, v[0], v[1])
-                };
+                d[(0, 0)] = table.eval(&v);
             }
             Kind::Product { divide } => {
                 let path: Vec<usize> = (0..m).filter(|&j| on_path(bl.inputs[j])).collect();

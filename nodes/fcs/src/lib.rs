@@ -148,8 +148,13 @@
 //! | `switch` | `inputs` [a, control, b] `threshold` (0) `criterion` (">=", ">", "!=0") | |
 //! | `min`, `max`, `abs` | `inputs` / `input` | |
 //! | `product` | `inputs` `ops` ("**/") | |
-//! | `lookup`, `lookup_2d` | `input` `breakpoints` `values`; `inputs` `breakpoints1` `breakpoints2` `values` (rows) | linear, held at the ends |
-//! | `schedule` | `input` `by` (1 or 2 signals) `variable` ("dynamic_pressure", "mach", "altitude") `breakpoints` `gains` | K(v) u |
+//! | `lookup`, `lookup_2d` | `input` `breakpoints` `values`; `inputs` `breakpoints1` `breakpoints2` `values` (rows); `extrapolate` ("clamp") | linear between breakpoints |
+//! | `schedule` | `input` `by` (1 or 2 signals) `variable` ("dynamic_pressure", "mach", "altitude") `breakpoints` `gains` (or `breakpoints1` `breakpoints2` `gains` rows); `extrapolate` ("clamp") | K(v) u |
+//!
+//! Lookups and schedules are tables of the shared [`tables`] crate, the aerodynamic
+//! tables' implementation: `extrapolate = "clamp"` (the default) holds the end value,
+//! `"linear"` continues the end interval; an array (`["clamp", "linear"]`) gives one per
+//! axis, as in an aero file.
 //!
 //! Linear dynamic blocks take `steady_input`: start in the steady state of that
 //! constant input (a sensor filter that reads a trim value at t0).

@@ -1,64 +1,54 @@
-//! Table interpolation for lookup blocks and gain schedules: linear between
-//! breakpoints, held at the end values outside them (JSBSim's convention; Simulink's
-//! default extrapolates instead).
+//! Tables of lookup blocks and gain schedules: the shared [`tables`] crate, the same
+//! implementation (and the same extrapolation options) as the aerodynamic tables.
+//! Linear between breakpoints; beyond them each axis does what the block's
+//! `extrapolate` says: `"clamp"` (the default: the end value held, JSBSim's convention
+//! and what these blocks always did) or `"linear"` (the end interval continued), one
+//! for every axis or a list with one per axis.
 
-/// Checks that breakpoints are finite and strictly increasing.
-pub fn check_breakpoints(bp: &[f64]) -> Result<(), String> {
-    if bp.is_empty() {
-        return Err("needs at least one breakpoint".into());
-    }
-    if bp.iter().any(|v| !v.is_finite()) {
-        return Err("breakpoints must be finite".into());
-    }
-    if let Some(i) = (1..bp.len()).find(|&i| bp[i] <= bp[i - 1]) {
-        return Err(format!(
-            "breakpoints must be strictly increasing, but [{}] = {} follows [{}] = {}",
-            i,
-            bp[i],
-            i - 1,
-            bp[i - 1]
-        ));
-    }
-    Ok(())
-}
+pub use tables::{check_breakpoints, Extrapolation};
 
-/// The interval index `i` and fraction `f` of `x` in `bp` (clamped): the value is
-/// `(1-f) v[i] + f v[i+1]`.
-fn locate(bp: &[f64], x: f64) -> (usize, f64) {
-    let n = bp.len();
-    if n == 1 || x <= bp[0] {
-        return (0, 0.0);
-    }
-    if x >= bp[n - 1] {
-        return (n - 2, 1.0);
-    }
-    // Binary search for the last breakpoint <= x.
-    let i = bp.partition_point(|&b| b <= x) - 1;
-    (i, (x - bp[i]) / (bp[i + 1] - bp[i]))
-}
-
-/// 1-D linear interpolation, clamped.
-pub fn interp1(bp: &[f64], v: &[f64], x: f64) -> f64 {
-    if bp.len() == 1 {
-        return v[0];
-    }
-    let (i, f) = locate(bp, x);
-    (1.0 - f) * v[i] + f * v[i + 1]
-}
-
-/// 2-D bilinear interpolation, clamped; `v` is row-major with rows along `bp1`.
-pub fn interp2(bp1: &[f64], bp2: &[f64], v: &[f64], x1: f64, x2: f64) -> f64 {
-    let n2 = bp2.len();
-    let (i, f) = if bp1.len() == 1 {
-        (0, 0.0)
-    } else {
-        locate(bp1, x1)
+/// The extrapolation of each of `d` axes from a block's `extrapolate` field (absent:
+/// clamp): a string, or an array of one string per axis.
+pub fn extrapolation(v: Option<&toml::Value>, d: usize) -> Result<Vec<Extrapolation>, String> {
+    let one = |s: &str| {
+        Extrapolation::from_name(s).ok_or_else(|| {
+            format!(
+                "unknown extrapolation '{s}' (expected {})",
+                Extrapolation::NAMES.join(" or ")
+            )
+        })
     };
-    let row = |r: usize| interp1(bp2, &v[r * n2..(r + 1) * n2], x2);
-    if bp1.len() == 1 {
-        return row(0);
+    match v {
+        None => Ok(vec![Extrapolation::Clamp; d]),
+        Some(toml::Value::String(s)) => Ok(vec![one(s)?; d]),
+        Some(toml::Value::Array(a)) if a.len() == d => a
+            .iter()
+            .map(|x| {
+                x.as_str()
+                    .ok_or_else(|| "expected a string".to_owned())
+                    .and_then(one)
+            })
+            .collect(),
+        Some(toml::Value::Array(a)) => Err(format!("{} entries for {d} axes", a.len())),
+        Some(other) => Err(format!(
+            "expected \"clamp\", \"linear\" or an array of them, got {}",
+            other.type_str()
+        )),
     }
-    (1.0 - f) * row(i) + f * row(i + 1)
+}
+
+/// A checked table of breakpoint sets (slowest first) and row-major values.
+pub fn grid(
+    bps: Vec<Vec<f64>>,
+    values: Vec<f64>,
+    extrap: &[Extrapolation],
+) -> Result<tables::Grid, String> {
+    let axes = bps
+        .into_iter()
+        .zip(extrap)
+        .map(|(bp, &e)| tables::Axis::new(bp, e))
+        .collect::<Result<Vec<_>, _>>()?;
+    tables::Grid::new(axes, values)
 }
 
 #[cfg(test)]
@@ -68,14 +58,24 @@ mod tests {
 
     #[test]
     fn interpolates_and_clamps() {
-        let bp = [0.0, 1.0, 3.0];
-        let v = [0.0, 10.0, 30.0];
-        assert_eq!(interp1(&bp, &v, 2.0), 20.0);
-        assert_eq!(interp1(&bp, &v, -1.0), 0.0);
-        assert_eq!(interp1(&bp, &v, 5.0), 30.0);
+        let c = extrapolation(None, 1).unwrap();
+        let g = grid(vec![vec![0.0, 1.0, 3.0]], vec![0.0, 10.0, 30.0], &c).unwrap();
+        assert_eq!(g.eval(&[2.0]), 20.0);
+        assert_eq!(g.eval(&[-1.0]), 0.0);
+        assert_eq!(g.eval(&[5.0]), 30.0);
+        let l = extrapolation(Some(&toml::Value::String("linear".into())), 1).unwrap();
+        let g = grid(vec![vec![0.0, 1.0, 3.0]], vec![0.0, 10.0, 30.0], &l).unwrap();
+        assert!((g.eval(&[5.0]) - 50.0).abs() < 1e-12);
         // f(x1, x2) = x1 + 10 x2 is reproduced exactly by bilinear interpolation.
-        let v2 = [0.0, 10.0, 1.0, 11.0];
-        assert!((interp2(&[0.0, 1.0], &[0.0, 1.0], &v2, 0.25, 0.5) - 5.25).abs() < 1e-15);
+        let c2 = extrapolation(None, 2).unwrap();
+        let g2 = grid(
+            vec![vec![0.0, 1.0], vec![0.0, 1.0]],
+            vec![0.0, 10.0, 1.0, 11.0],
+            &c2,
+        )
+        .unwrap();
+        assert!((g2.eval(&[0.25, 0.5]) - 5.25).abs() < 1e-15);
         assert!(check_breakpoints(&[0.0, 0.0]).is_err());
+        assert!(extrapolation(Some(&toml::Value::String("cubic".into())), 1).is_err());
     }
 }
