@@ -159,6 +159,63 @@ fn the_f16_roll_law_in_python_gives_the_rust_fcs_nodes_recording_byte_for_byte()
     );
 }
 
+#[test]
+fn a_python_modules_error_stops_the_run_naming_the_node_and_step() {
+    // A module that raises at step 50 stage 2: the kit reports it in a Failed
+    // heartbeat, the coordinator aborts the run naming the node, every process exits
+    // non-zero and the recording keeps the steps before (status "aborted").
+    let d = scratch("python-error");
+    let scen = oscillator_variant(&d, "osc.toml", 20.0, &[]);
+    let module = d.join("failing.py");
+    std::fs::write(
+        &module,
+        format!(
+            "import sys\nsys.path.insert(0, {:?})\nfrom coupling import Coupling\nfrom asesim_node import ModuleError\n\n\
+             class Failing(Coupling):\n    def output(self, port, ctx, x, u):\n        \
+             if (ctx.step, ctx.stage) == (50, 2):\n            raise ModuleError('the spring broke')\n        \
+             return super().output(port, ctx, x, u)\n",
+            root().join("python/examples").display().to_string()
+        ),
+    )
+    .unwrap();
+    let run_id = "py-error";
+    let out = d.join("run.mcap");
+    let hub = format!("tcp/127.0.0.1:{}", free_port());
+    let mut g = Group::new(&d);
+    g.spawn(
+        "clock",
+        command(&scen, run_id, "clock", &out, &hub_opts(&hub)),
+    );
+    for who in ["recorder", "mass_a", "mass_b"] {
+        g.spawn(who, command(&scen, run_id, who, &out, &peer_opts(&hub)));
+    }
+    let mut c = Command::new("python3");
+    c.env("PYTHONPATH", root().join("python"))
+        .args(["-m", "asesim_node"])
+        .arg(format!("{}:Failing", module.display()))
+        .arg("--scenario")
+        .arg(&scen)
+        .args(["--node", "coupling", "--run-id", run_id])
+        .args(peer_opts(&hub));
+    g.spawn("coupling", c);
+    let st = g.wait_all(Duration::from_secs(60));
+    for (n, s) in &st {
+        assert!(!s.success(), "{n} exited 0\n{}", g.all_stderr());
+    }
+    let py = g.stderr("coupling");
+    assert!(
+        py.contains("node 'coupling' at step 50 stage 2: the spring broke"),
+        "the Python node said: {py}"
+    );
+    let err = g.stderr("clock");
+    assert!(
+        err.contains("coupling") && err.contains("the spring broke"),
+        "coordinator said: {err}"
+    );
+    let rec = read_mcap(&out);
+    assert_eq!(rec.metadata["asesim.end"]["status"], "aborted");
+}
+
 /// Envelopes of every payload type the kit spells out, with awkward values (-0.0,
 /// subnormal-adjacent, non-ASCII strings, empty vectors), as msgs encodes them.
 fn fixture_envelopes() -> Vec<(&'static str, msgs::Envelope)> {
