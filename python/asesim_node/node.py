@@ -75,7 +75,15 @@ class Node:
         self.stop = threading.Event()
         self.status = dict(phase="Joining", step=0, stage=0, compute_ns=0, wait_ns=0, error=None)
         self.computing_since = 0
+        self.idle_since = 0
+        self.busy_at = 0.0
         self.part = None
+        # The participant and what feeds it, shared by the zenoh callbacks and the
+        # main thread (Start, Grant): one lock.
+        self.core = threading.Lock()
+        self.pending = []
+        self.failure = None
+        self.finished = False
         self.coord_last = 0.0
         self.coord_timeout = DEFAULT_HANG_TIMEOUT_S
         # A dry check of the module before anything is on the wire: its declarations
@@ -86,6 +94,8 @@ class Node:
         self.keep = []
         self.senders = sorted({src for src, _ in config.inputs.values()})
         self.route = {src_port: port for port, src_port in config.inputs.items()}
+        self.missing = [f"{a}/{b}" for a, b in config.inputs.values()]
+        self.sent = []
         # Subscribers first, then the liveliness token (whoever sees us can reach us).
         for (src, sport) in sorted(self.route):
             for stage in (1, 2, 3, 4):
@@ -113,13 +123,36 @@ class Node:
     # ------------------------------------------------------------ callbacks
 
     def _on_data(self, s):
+        """The hop path, as the Rust nodes do it: the input is decoded, handed to the
+        participant, the participant advanced and its outputs published inside the
+        zenoh callback, so no second thread wakes between a delivery and the next
+        publication. Hellos and failures go to the main thread."""
         k = str(s.key_expr)
         env = self.seal.open(k, s.payload.to_bytes())
         if env is None:
             return  # not of this run (a stranger, a replay): dropped, counted
         where = w.parse_data_key(k)
-        if where is not None:
-            self.events.put(("data", where[0], where[1], env))
+        if where is None:
+            return
+        src, sport, _ = where
+        if sport == "_hello":
+            self.events.put(("hello", src))
+            return
+        with self.core:
+            if self.failure is not None:
+                return
+            if self.part is None:
+                self.pending.append((src, sport, env))  # a sender started first
+                return
+            try:
+                self._deliver(src, sport, env)
+                self._advance()
+            except (NodeError, RunError) as e:
+                self.failure = str(e)
+                self.events.put(("failed", str(e)))
+            except Exception as e:  # noqa: BLE001 - a zenoh callback must not swallow it
+                self.failure = f"node '{self.name}': {type(e).__name__}: {e}"
+                self.events.put(("failed", self.failure))
 
     def _on_control(self, s):
         env = self.seal.open(str(s.key_expr), s.payload.to_bytes())
@@ -175,9 +208,6 @@ class Node:
             hang_timeout_ns=0,
         )
 
-    missing = []
-    sent = []
-
     def _heartbeat(self):
         while not self.stop.is_set():
             try:
@@ -210,8 +240,14 @@ class Node:
         self.part.deliver(port, step, stage, kind, f)
 
     def _advance(self):
+        """Advances the participant as far as its inputs allow and publishes what it
+        gives (under self.core)."""
+        if self.finished:
+            return
         t = time.monotonic_ns()
         with self.lock:
+            if self.idle_since:
+                self.status["wait_ns"] += t - self.idle_since
             self.computing_since = t
         out, finished = self.part.advance()
         for port, step, stage, kind, fields in out:
@@ -221,20 +257,46 @@ class Node:
                 self._fail(f"output '{port}' at step {step} stage {stage}: {e}")
             self._put(self.out[(port, stage)], env)
         step, stage = self.part.position()
+        end = time.monotonic_ns()
         with self.lock:
             self.computing_since = 0
+            self.idle_since = end
             self.missing = [f"{self.cfg.inputs[p][0]}/{self.cfg.inputs[p][1]}" for p in self.part.missing_inputs()]
             self.sent = self.part.sent_outputs()
-            self.status["compute_ns"] += time.monotonic_ns() - t
+            self.status["compute_ns"] += end - t
             self.status["step"], self.status["stage"] = step, stage
-        return finished
+            if finished:
+                self.status["phase"] = "Done"
+        if finished:
+            self.finished = True
+            self.publish_status()
+
+    def _start(self, f):
+        """The first Start once Ready: the participant over the run's steps, fed what
+        came before it."""
+        with self.core:
+            self.part = Participant(self.name, self.module, self.cfg.t0_s, self.cfg.dt_s, f["last_step"])
+            self.part.grant(f["granted_step"])
+            self.set(phase="Running")
+            self.publish_status()
+            with self.lock:
+                self.idle_since = time.monotonic_ns()
+            for p in self.pending:
+                self._deliver(*p)
+            self.pending.clear()
+            self._advance()
+
+    def _grant(self, up_to_step):
+        with self.core:
+            if self.part is not None:
+                self.part.grant(up_to_step)
+                self._advance()
 
     def serve(self):
         """Runs the node until the coordinator ends the run (returns) or it fails
         (raises NodeError or RunError)."""
         heard = set()
-        pending = []  # data that came before our Start (a sender started first)
-        started = finished = coordinator_seen = False
+        started = coordinator_seen = False
         next_hello = 0.0
         while True:
             now = time.monotonic()
@@ -247,27 +309,21 @@ class Node:
                     self.set(phase="Ready")
                     self.publish_status()
             with self.lock:
-                last, timeout = self.coord_last, self.coord_timeout
-            if last and now - last > timeout:
+                last, timeout, busy = self.coord_last, self.coord_timeout, self.computing_since
+            if busy:
+                self.busy_at = now
+            since = max(last, self.busy_at)
+            if last and now - since > timeout:
                 self._fail(f"the coordinator went silent: no heartbeat for {now - last:.1f} s (hang timeout {timeout:.1f} s): it is stopped, hung or cut off")
-            t = time.monotonic_ns()
             try:
                 ev = self.events.get(timeout=0.02)
             except queue.Empty:
                 continue
-            if started and not finished:
-                with self.lock:
-                    self.status["wait_ns"] += time.monotonic_ns() - t
             kind = ev[0]
-            if kind == "data":
-                _, src, sport, env = ev
-                if sport == "_hello":
-                    heard.add(src)
-                    continue
-                if self.part is None:
-                    pending.append((src, sport, env))
-                    continue
-                self._deliver(src, sport, env)
+            if kind == "hello":
+                heard.add(ev[1])
+            elif kind == "failed":
+                raise NodeError(ev[1])
             elif kind == "ctl":
                 try:
                     run_id, _, _, k, f = w.decode(ev[1])
@@ -279,19 +335,14 @@ class Node:
                 if cmd == "Start":
                     if not started and self.status["phase"] == "Ready":
                         started = True
-                        self.part = Participant(self.name, self.module, self.cfg.t0_s, self.cfg.dt_s, f["last_step"])
-                        self.part.grant(f["granted_step"])
-                        self.set(phase="Running")
-                        self.publish_status()
-                        for p in pending:
-                            self._deliver(*p)
-                        pending.clear()
+                        self._start(f)
                 elif cmd == "Grant":
-                    if self.part is not None:
-                        self.part.grant(f["up_to_step"])
+                    self._grant(f["up_to_step"])
                 elif cmd == "Abort":
                     self._fail(f"run aborted by the coordinator: {f['reason']}")
                 elif cmd == "End":
+                    with self.core:
+                        finished = self.finished
                     if finished or self.cfg.may_end_early:
                         return
                     self._fail("the coordinator ended the run before this node finished")
@@ -300,11 +351,6 @@ class Node:
                     coordinator_seen = True
                 elif coordinator_seen:
                     self._fail("the coordinator went away (its liveliness token was dropped)")
-            if started and not finished:
-                finished = self._advance()
-                if finished:
-                    self.set(phase="Done")
-                    self.publish_status()
 
     def fail(self, msg):
         """Reports a failure in a Failed heartbeat, gives it a moment to leave."""
