@@ -52,8 +52,11 @@ def main(argv=None):
     args = ap.parse_args(argv)
     try:
         cls = load_class(args.module)
-    except (SpecError, ImportError, SyntaxError) as e:
+    except SpecError as e:
         print(f"asesim-py-node: error: {e}", file=sys.stderr)
+        return 2
+    except Exception as e:  # noqa: BLE001 - the user's module failed to import: say which
+        print(f"asesim-py-node: error: cannot load {args.module}: {type(e).__name__}: {e}", file=sys.stderr)
         return 2
     return run(cls, args.scenario, args.node, args.run_id, args.mode, args.connect, args.listen, args.zenoh_config, args.key_file)
 
