@@ -3,7 +3,7 @@
 //!
 //! | topic                  | schema                    | what                                       |
 //! |------------------------|---------------------------|--------------------------------------------|
-//! | `/foxglove/transforms` | `foxglove.FrameTransform` | `world` -> `ned` (fixed) and `ned` -> `body` at every recorded step |
+//! | `/foxglove/transforms` | `foxglove.FrameTransform` | `world` -> `ned` (fixed), `ned` -> `body` and `world` -> `horizon` at every recorded step |
 //! | `/foxglove/scene`      | `foxglove.SceneUpdate`    | the aircraft in `body`, the flight path in `ned` |
 //! | `/foxglove/log`        | `foxglove.Log`            | run start, nodes joining and finishing, trim controls, non-finite values, divergence, end, errors |
 //!
@@ -13,7 +13,12 @@
 //! rotation is the `body_from_ned` quaternion of [`msgs::RigidBodyState`] itself: its
 //! direction-cosine matrix maps NED components to body components, so as a Hamilton
 //! quaternion it is the orientation of the body axes in NED, which is what
-//! `FrameTransform.rotation` holds.
+//! `FrameTransform.rotation` holds. `horizon` follows the aircraft upright: origin at
+//! the c.g., z up, x along the heading (forward-left-up, no pitch or roll), the frame
+//! a viewer follows so that the scene is drawn the right way up. Its heading is the
+//! twist of the attitude about the vertical (swing-twist decomposition:
+//! `2 atan2(q_z, q_w)` of `body_from_ned`), which is the Euler yaw in wings-level
+//! flight and, unlike the Euler yaw, does not jump by 180 deg at the top of a loop.
 //!
 //! The aircraft is drawn from [`AircraftGeometry`]: the dimensions the scenario's
 //! configuration files hold (wing strips of the elastic node's modal or beam file, or
@@ -45,6 +50,25 @@ pub const LOG_SCHEMA: &str = include_str!("../foxglove/Log.json");
 pub const TRANSFORMS_TOPIC: &str = "/foxglove/transforms";
 pub const SCENE_TOPIC: &str = "/foxglove/scene";
 pub const LOG_TOPIC: &str = "/foxglove/log";
+
+/// The frames of the transforms: east-north-up, north-east-down, the body axes, and
+/// the upright frame that follows the aircraft (what a viewer should follow).
+pub const FRAMES: [&str; 4] = ["world", "ned", "body", HORIZON_FRAME];
+/// The upright (z up), heading-aligned frame at the c.g.: see the module docs.
+pub const HORIZON_FRAME: &str = "horizon";
+
+/// The `world` (east-north-up) -> `horizon` transform of a c.g. at `pos_ned_m` with
+/// attitude `q` (`body_from_ned`, [w, x, y, z]): translation (east, north, up) and a
+/// rotation about up by 90 deg - heading.
+pub fn horizon_transform(pos_ned_m: [f64; 3], q: [f64; 4]) -> ([f64; 3], [f64; 4]) {
+    let heading = 2.0 * q[3].atan2(q[0]);
+    let a = std::f64::consts::FRAC_PI_2 - heading;
+    let (s, c) = (0.5 * a).sin_cos();
+    (
+        [pos_ned_m[1], pos_ned_m[0], -pos_ned_m[2]],
+        [c, 0.0, 0.0, s],
+    )
+}
 
 pub use crate::geometry::AircraftGeometry;
 
@@ -297,6 +321,17 @@ impl Deriver {
                 "child_frame_id": "body",
                 "translation": v3(pos[0], pos[1], pos[2]),
                 "rotation": quat(q[0], q[1], q[2], q[3]),
+            }),
+        ));
+        let (t, r) = horizon_transform(pos, q);
+        out.push((
+            Derived::Transform,
+            json!({
+                "timestamp": stamp(t_ns),
+                "parent_frame_id": "world",
+                "child_frame_id": HORIZON_FRAME,
+                "translation": v3(t[0], t[1], t[2]),
+                "rotation": quat(r[0], r[1], r[2], r[3]),
             }),
         ));
         if state.is_some() {
@@ -563,5 +598,46 @@ impl Deriver {
             ),
         });
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::horizon_transform;
+
+    /// body_from_ned of the 3-2-1 Euler angles (Stevens & Lewis, "Aircraft Control
+    /// and Simulation", 2nd ed., eq. 1.3-33): q = q_psi * q_theta * q_phi.
+    fn q_euler(psi: f64, theta: f64, phi: f64) -> [f64; 4] {
+        let (sp, cp) = (0.5 * psi).sin_cos();
+        let (st, ct) = (0.5 * theta).sin_cos();
+        let (sf, cf) = (0.5 * phi).sin_cos();
+        [
+            cp * ct * cf + sp * st * sf,
+            cp * ct * sf - sp * st * cf,
+            cp * st * cf + sp * ct * sf,
+            sp * ct * cf - cp * st * sf,
+        ]
+    }
+
+    /// The horizon's x axis in world (east, north, up).
+    fn x_axis(q: [f64; 4]) -> [f64; 3] {
+        let a = 2.0 * q[3].atan2(q[0]);
+        [a.cos(), a.sin(), 0.0]
+    }
+
+    #[test]
+    fn horizon_follows_position_and_heading_only() {
+        let d = |x: f64| x.to_radians();
+        // Heading 30 deg (north towards east), banked 40 deg: x points at azimuth 30.
+        let (t, r) = horizon_transform([100.0, -20.0, -3000.0], q_euler(d(30.0), 0.0, d(40.0)));
+        assert_eq!(t, [-20.0, 100.0, 3000.0]);
+        let x = x_axis(r);
+        assert!((x[0] - d(30.0).sin()).abs() < 1e-12 && (x[1] - d(30.0).cos()).abs() < 1e-12);
+        // Over the top of a loop (pitch 120 deg, i.e. Euler yaw 210 and roll 180): the
+        // heading is still 30 deg. Tolerance: rounding of the trigonometry.
+        let (_, r) = horizon_transform([0.0; 3], q_euler(d(30.0), d(120.0), 0.0));
+        let x = x_axis(r);
+        assert!((x[0] - d(30.0).sin()).abs() < 1e-12, "{x:?}");
+        assert!((x[1] - d(30.0).cos()).abs() < 1e-12, "{x:?}");
     }
 }

@@ -109,9 +109,10 @@ fn f16_pose_scene_and_log() {
     let by = |t: &str| msgs.iter().filter(|m| m.topic == t).collect::<Vec<_>>();
     let steps = s.last_step as usize + 1;
     assert_eq!(steps, 201);
-    // Two transforms (world -> ned, ned -> body) at every recorded step.
+    // Three transforms (world -> ned, ned -> body, world -> horizon) at every
+    // recorded step.
     let tf = by("/foxglove/transforms");
-    assert_eq!(tf.len(), 2 * steps);
+    assert_eq!(tf.len(), 3 * steps);
     assert!(tf.iter().all(|m| m.schema_name == "foxglove.FrameTransform"
         && m.schema_encoding == "jsonschema"
         && m.message_encoding == "json"));
@@ -144,9 +145,22 @@ fn f16_pose_scene_and_log() {
     // The translation follows the recorded state exactly (same floats).
     let state: Vec<_> = by("/rigid/state");
     let last = &state[steps - 1].json;
-    let last_tf = &tf[2 * steps - 1].json;
+    let last_tf = &tf[3 * steps - 2].json;
+    assert_eq!(last_tf["child_frame_id"], "body");
     assert_eq!(last_tf["translation"]["x"], last["position_ned_m"][0]);
     assert_eq!(last_tf["rotation"]["w"], last["body_from_ned"][0]);
+    // The followed frame `horizon`: at the c.g. (east, north, up), z up, x along the
+    // heading (north here), whatever the pitch: the scene is drawn upright.
+    let hz = &tf[3 * steps - 1].json;
+    assert_eq!(hz["parent_frame_id"], "world");
+    assert_eq!(hz["child_frame_id"], "horizon");
+    assert_eq!(hz["translation"]["x"], last["position_ned_m"][1]);
+    assert_eq!(hz["translation"]["y"], last["position_ned_m"][0]);
+    assert_eq!(f(&hz["translation"]["z"]), -f(&last["position_ned_m"][2]));
+    let up = rotate(&hz["rotation"], [0.0, 0.0, 1.0]);
+    assert!((up[2] - 1.0).abs() < 1e-12, "horizon z {up:?}");
+    let fwd = rotate(&hz["rotation"], [1.0, 0.0, 0.0]);
+    assert!((fwd[1] - 1.0).abs() < 1e-9, "horizon x {fwd:?}");
     // Scene every 0.1 s (10 steps) from step 0: 21 updates, with the aircraft in
     // `body` and the path so far in `ned` (its last point the current position).
     let scene = by("/foxglove/scene");
