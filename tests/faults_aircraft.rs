@@ -24,7 +24,10 @@
 mod dist;
 
 use asesim_tests::{bin, read_mcap, root, run_with_timeout, scratch, Recording};
-use dist::{assert_prefix, command, free_port, hub_opts, peer_opts, reference, step_named, Group};
+use dist::{
+    assert_prefix, command, free_port, hub_opts, peer_opts, reference, step_named, Group,
+    RECORD_BATCH_STEPS,
+};
 use nix::sys::signal::{kill, Signal};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -234,8 +237,10 @@ fn fault(scen: &Path, full: &(Recording, u64), dir: &Path, victim: &str, sig: Si
             .unwrap_or_default();
         assert!(last.contains("run stopped at step"), "{tag}: {clock}");
         let (step, _) = step_named(last).unwrap_or_else(|| panic!("{tag}: {clock}"));
+        // Steps before S are complete, S may be; a node killed or stopped took its
+        // unsent record batch (at most RECORD_BATCH_STEPS steps) with it.
         assert!(
-            step <= complete && complete <= step + 1,
+            step.saturating_sub(RECORD_BATCH_STEPS) <= complete && complete <= step + 1,
             "{tag}: the report names step {step}, the recording holds {complete} steps"
         );
     }

@@ -14,7 +14,10 @@
 mod dist;
 
 use asesim_tests::{read_mcap, scratch};
-use dist::{command, free_port, hub_opts, oscillator_variant, peer_opts, reference, Group};
+use dist::{
+    command, free_port, hub_opts, oscillator_variant, peer_opts, reference, Group,
+    RECORD_BATCH_STEPS,
+};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -124,8 +127,10 @@ fn a_node_that_computes_for_ever_is_named() {
     let rec = read_mcap(&out);
     let end = &rec.metadata["asesim.end"];
     assert_eq!(end["status"], "aborted", "{end:?}");
-    // Every step before the hang is complete, and stage 1 of step 300 was sent by all.
-    assert_eq!(end["complete_steps"], "301", "{end:?}");
+    // Every step before mass_a's last record batch is complete: the batch it was
+    // filling (steps 296-300: one per RECORD_BATCH_STEPS steps) never left its process.
+    let kept = 300 / RECORD_BATCH_STEPS * RECORD_BATCH_STEPS;
+    assert_eq!(end["complete_steps"], kept.to_string(), "{end:?}");
 }
 
 #[test]

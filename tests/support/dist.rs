@@ -6,6 +6,11 @@
 /// The run key of every process a test starts by hand.
 pub use asesim_tests::TEST_KEY;
 
+/// Steps per record batch of asesim's nodes (`zbus::RECORD_BATCH_STEPS`): a node
+/// killed or hung mid-run takes the steps of its unsent batch with it, so such a
+/// recording ends at the last multiple of this before the step the node had reached.
+pub const RECORD_BATCH_STEPS: u64 = 8;
+
 use asesim_tests::{bin, read_mcap, run_with_timeout, Recording};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};

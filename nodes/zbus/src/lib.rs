@@ -38,13 +38,17 @@
 //! | watch liveliness | `asesim/{run}/alive/_clock` (with history) | | | first |
 //! | liveliness token | `asesim/{run}/alive/{node}` | | | after the subscribers |
 //! | heartbeat | `asesim/{run}/status/{node}` | `Status` (its phase, step, stage) | (status.step, 0) | every 100 ms, from its own thread, and at once on a phase change |
-//! | hello | `asesim/{run}/data/{node}/_hello` | `Status` | (0, 0) | every 50 ms until the run starts |
+//! | hello | `asesim/{run}/data/{node}/_hello` | `Status`, or `Join` (`record_batches: true` for a node that sends record batches) | (0, 0) | every 50 ms until the run starts |
 //! | outputs | `asesim/{run}/data/{node}/{port}/{stage}` | the port's type | (step, stage) | as the lockstep makes them |
+//! | record batches (optional) | `asesim/{run}/rec/{node}` | `RecordBatch` (the envelopes of its recorded outputs, as published, in order) | (step of its last item, 0) | every few steps, when it waits for a grant, when done and when it fails; only after a `Join` hello with `record_batches: true` |
 //! | figures (optional) | `asesim/{run}/status/{node}` | `HopFigures` | (step, 0) | once, before its last `Done` |
 //! | wait state (optional) | `asesim/{run}/status/{node}` | `WaitState` (what it holds and lacks) | (step, 0) | after each heartbeat; without it the coordinator watches the node by silence alone |
 //!
 //! The stage is the last chunk of a data key so that a reader subscribes to the stages
-//! it uses and zenoh delivers nothing else: the recorder takes stage 1 only. Subscribing
+//! it uses and zenoh delivers nothing else: the recorder takes stage 1 only, and none at
+//! all of a node whose hello said it sends record batches (asesim's nodes send one per 8
+//! steps: `ASESIM_RECORD_BATCH_STEPS`, 0 for none; a recording is the same bytes either
+//! way, but the recorder's copy of each output no longer costs a delivery). Subscribing
 //! to each concrete key rather than a wildcard also lets zenoh keep each key's routes.
 //! Publishers use congestion control `Block` (nothing may be dropped); asesim's own
 //! are not `express`, so that the messages one callback publishes to a peer leave in
