@@ -115,6 +115,28 @@ impl Aircraft {
         })
     }
 
+    /// The first aerodynamic or engine table that [`Aircraft::evaluate`] reads at these
+    /// arguments with a variable outside its breakpoints: `("aero" or "engine", table,
+    /// variable, value, first breakpoint, last breakpoint)`.
+    #[allow(clippy::type_complexity)]
+    pub fn first_table_outside(
+        &self,
+        x: &[f64; N_STATES],
+        power_pct: f64,
+        u: &ControlInputs,
+        wind_ned_m_s: [f64; 3],
+    ) -> Option<(&'static str, String, &'static str, f64, f64, f64)> {
+        let s = self.body.state_output(x);
+        let air = self.options.atmosphere.at(s.h_m);
+        if let Some((t, v, x, lo, hi)) = self.aero.first_table_outside(&s, u, wind_ned_m_s, &air) {
+            return Some(("aero", t, v, x, lo, hi));
+        }
+        let e = self.engine.as_ref()?;
+        let aero = self.aero.loads(&s, u, wind_ned_m_s, &air);
+        e.first_table_outside(power_pct, s.h_m, aero.mach)
+            .map(|(t, v, x, lo, hi)| ("engine", t, v, x, lo, hi))
+    }
+
     /// The Stevens & Lewis 13-state derivative in the book's variables and units:
     /// state [VT ft/s, alpha, beta, phi, theta, psi rad, p, q, r rad/s, north, east,
     /// altitude ft, power %], controls [throttle, elevator, aileron, rudder deg];

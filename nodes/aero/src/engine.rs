@@ -169,6 +169,30 @@ impl Engine {
         t * self.thrust_to_n
     }
 
+    /// The first thrust table [`Engine::thrust_n`] reads at this power, altitude and
+    /// Mach whose variable lies outside its breakpoints: `(table, variable, value, first
+    /// breakpoint, last breakpoint)`.
+    pub fn first_table_outside(
+        &self,
+        power_pct: f64,
+        h_m: f64,
+        mach: f64,
+    ) -> Option<(String, &'static str, f64, f64, f64)> {
+        let mut vals = [0.0; Var::COUNT];
+        vals[Var::Mach as usize] = mach;
+        vals[Var::AltitudeM as usize] = h_m;
+        vals[Var::AltitudeFt as usize] = h_m / FT_TO_M;
+        let other = if power_pct < 50.0 {
+            &self.idle
+        } else {
+            &self.max
+        };
+        [&self.mil, other].into_iter().find_map(|t| {
+            t.first_outside(&vals)
+                .map(|(v, x, lo, hi)| (t.name.clone(), v.name(), x, lo, hi))
+        })
+    }
+
     /// The engine output for the rigid body's state, the wind (NED, m/s; Mach is of the
     /// airspeed) and the air at its altitude, and the power state.
     pub fn output(

@@ -355,29 +355,19 @@ impl AeroModel {
         self.loads_in(s, u, g.wind_ned_m_s, Some(g), air)
     }
 
-    fn loads_in(
+    /// The table and term variables at a state (air-relative through the body-axes wind
+    /// `wb`; body rates less the gust rotation `rot`), with airspeed, alpha, beta,
+    /// dynamic pressure, Mach and 1/(2V).
+    #[allow(clippy::type_complexity)]
+    #[inline]
+    fn vals(
         &self,
         s: &RigidBodyState,
         u: &ControlInputs,
-        wind_ned_m_s: [f64; 3],
-        gust: Option<&Gust>,
+        wb: [f64; 3],
+        rot: [f64; 3],
         air: &Air,
-    ) -> AeroLoads {
-        let c = dcm_body_from_ned(&s.body_from_ned);
-        let mut wb: [f64; 3] = std::array::from_fn(|i| {
-            c[i][0] * wind_ned_m_s[0] + c[i][1] * wind_ned_m_s[1] + c[i][2] * wind_ned_m_s[2]
-        });
-        // Added only when present, so that a NED-only gust keeps every bit (x + 0.0
-        // would turn a -0.0 into +0.0); rates less +0.0 are exact.
-        let mut rot = [0.0; 3];
-        if let Some(g) = gust {
-            if g.wind_body_m_s != [0.0; 3] {
-                for (w, b) in wb.iter_mut().zip(g.wind_body_m_s) {
-                    *w += b;
-                }
-            }
-            rot = g.rotation_body_rad_s;
-        }
+    ) -> ([f64; Var::COUNT], f64, f64, f64, f64, f64, f64) {
         let va: [f64; 3] = std::array::from_fn(|i| s.velocity_body_m_s[i] - wb[i]);
         let vt = (va[0] * va[0] + va[1] * va[1] + va[2] * va[2]).sqrt();
         let (alpha, beta) = if vt > 0.0 {
@@ -413,6 +403,54 @@ impl AeroModel {
         set(Var::QHat, (s.q_rad_s - rot[1]) * self.c_m * half_v);
         set(Var::RHat, (s.r_rad_s - rot[2]) * self.b_m * half_v);
         set(Var::AlphaDotHat, 0.0);
+        (vals, vt, alpha, beta, qbar, mach, half_v)
+    }
+
+    /// The first table (in name order) one of whose variables lies outside its
+    /// breakpoints at this state, controls and NED wind (no gust): what a trim must not
+    /// rest on. `(table, variable, value, first breakpoint, last breakpoint)`.
+    pub fn first_table_outside(
+        &self,
+        s: &RigidBodyState,
+        u: &ControlInputs,
+        wind_ned_m_s: [f64; 3],
+        air: &Air,
+    ) -> Option<(String, &'static str, f64, f64, f64)> {
+        let c = dcm_body_from_ned(&s.body_from_ned);
+        let wb: [f64; 3] = std::array::from_fn(|i| {
+            c[i][0] * wind_ned_m_s[0] + c[i][1] * wind_ned_m_s[1] + c[i][2] * wind_ned_m_s[2]
+        });
+        let (vals, ..) = self.vals(s, u, wb, [0.0; 3], air);
+        self.tables.iter().find_map(|t| {
+            t.first_outside(&vals)
+                .map(|(v, x, lo, hi)| (t.name.clone(), v.name(), x, lo, hi))
+        })
+    }
+
+    fn loads_in(
+        &self,
+        s: &RigidBodyState,
+        u: &ControlInputs,
+        wind_ned_m_s: [f64; 3],
+        gust: Option<&Gust>,
+        air: &Air,
+    ) -> AeroLoads {
+        let c = dcm_body_from_ned(&s.body_from_ned);
+        let mut wb: [f64; 3] = std::array::from_fn(|i| {
+            c[i][0] * wind_ned_m_s[0] + c[i][1] * wind_ned_m_s[1] + c[i][2] * wind_ned_m_s[2]
+        });
+        // Added only when present, so that a NED-only gust keeps every bit (x + 0.0
+        // would turn a -0.0 into +0.0); rates less +0.0 are exact.
+        let mut rot = [0.0; 3];
+        if let Some(g) = gust {
+            if g.wind_body_m_s != [0.0; 3] {
+                for (w, b) in wb.iter_mut().zip(g.wind_body_m_s) {
+                    *w += b;
+                }
+            }
+            rot = g.rotation_body_rad_s;
+        }
+        let (vals, vt, alpha, beta, qbar, mach, half_v) = self.vals(s, u, wb, rot, air);
         let (c0, c1) = self.coefficients(&vals, self.c_m * half_v);
         let qs = qbar * self.s_m2;
         let dims = |c: &[f64; 6]| -> ([f64; 3], [f64; 3]) {

@@ -97,6 +97,10 @@ pub struct TrimSpec {
     /// Convergence: every residual below this (m/s^2, rad/s, rad/s^2).
     pub tolerance: f64,
     pub max_iterations: usize,
+    /// Accept a solution where a table the model read is extrapolated (a variable beyond
+    /// its breakpoints). Default false: such a trim is refused, naming the table, the
+    /// variable and its value ([`TrimError::OutsideTable`]).
+    pub allow_table_extrapolation: bool,
 }
 
 impl TrimSpec {
@@ -110,6 +114,7 @@ impl TrimSpec {
             guess: None,
             tolerance: 1e-10,
             max_iterations: 60,
+            allow_table_extrapolation: false,
         }
     }
 }
@@ -154,6 +159,16 @@ pub enum TrimError {
         min: f64,
         max: f64,
         tolerance: f64,
+    },
+    #[error("trim converged only outside the data: the {model} table '{table}' would be read at {variable} = {value}, beyond its breakpoints {min}..{max} (the trim would rest on extrapolation; `allow_table_extrapolation = true` in a request, or `asesim trim --allow-table-extrapolation`, accepts it)")]
+    OutsideTable {
+        /// "aero" or "engine".
+        model: &'static str,
+        table: String,
+        variable: &'static str,
+        value: f64,
+        min: f64,
+        max: f64,
     },
     #[error("trim needs an engine (throttle is an unknown)")]
     NoEngine,
@@ -378,6 +393,23 @@ pub fn trim(ac: &Aircraft, spec: &TrimSpec) -> Result<TrimResult, TrimError> {
                 });
                 continue;
             }
+            if !spec.allow_table_extrapolation {
+                let x = state_from_flight(&flight_state(ac, spec, &z));
+                let p = Engine::commanded_power(z[0]);
+                if let Some((model, table, variable, value, min, max)) =
+                    ac.first_table_outside(&x, p, &controls(&z), [0.0; 3])
+                {
+                    outside.get_or_insert(TrimError::OutsideTable {
+                        model,
+                        table,
+                        variable,
+                        value,
+                        min,
+                        max,
+                    });
+                    continue;
+                }
+            }
         }
         if converged {
             let f = flight_state(ac, spec, &z);
@@ -448,6 +480,10 @@ pub struct TrimRequest {
     #[serde(default)]
     pub gamma_rad: f64,
     pub flight: TrimKind,
+    /// Accept a trim that rests on a table's extrapolation (default false: refused,
+    /// naming the table and the variable).
+    #[serde(default)]
+    pub allow_table_extrapolation: bool,
 }
 
 /// Why a trim request failed.
@@ -487,6 +523,7 @@ pub fn trim_request(
     let mut spec = TrimSpec::new(req.flight, req.airspeed_m_s, req.altitude_m);
     spec.heading_rad = req.heading_rad;
     spec.gamma_rad = req.gamma_rad;
+    spec.allow_table_extrapolation = req.allow_table_extrapolation;
     trim(&ac, &spec).map_err(|error| TrimFileError::Trim {
         file: label.to_owned(),
         error,

@@ -2,7 +2,7 @@
 //! /work/shared/reference/f16/ (check_xdot.toml, trim_table.toml).
 #![allow(clippy::unwrap_used, clippy::panic)]
 
-use aero::trim::{trim, TrimKind, TrimSpec};
+use aero::trim::{trim, TrimError, TrimKind, TrimSpec};
 use aero::{Aircraft, ModelOptions};
 use std::path::PathBuf;
 
@@ -87,8 +87,13 @@ fn level_trims_match_table_3_6_2() {
     let mut worst = 0.0f64;
     for (vt, thr, alpha, el) in rows {
         let v: f64 = vt.parse().unwrap();
-        let t = trim(&ac, &TrimSpec::new(TrimKind::Level, v * FT, 0.0))
-            .unwrap_or_else(|e| panic!("{vt} ft/s: {e}"));
+        let mut spec = TrimSpec::new(TrimKind::Level, v * FT, 0.0);
+        // The book's own 130 ft/s trim lies at alpha 45.6 deg, 0.6 deg beyond the
+        // tables' last breakpoint (45 deg): it extrapolates, so this row says so (the
+        // default refuses it, see `trim_beyond_the_tables_is_refused_naming_the_table`);
+        // every other row trims within the data with the default.
+        spec.allow_table_extrapolation = vt == "130";
+        let t = trim(&ac, &spec).unwrap_or_else(|e| panic!("{vt} ft/s: {e}"));
         let got = [
             t.controls.throttle,
             t.state.alpha_rad * d,
@@ -260,4 +265,47 @@ fn turn_at_xcg_035_matches_the_recomputation() {
             "{name}: {got} vs {want}"
         );
     }
+}
+
+/// Trim refuses a solution that rests on the tables' extrapolation (issue 17 item 5),
+/// naming the table, the variable and its value. The textbook's 130 ft/s sea-level
+/// trim (Table 3.6-2: alpha 45.6 deg) and a slower one at 125 ft/s both lie beyond the F-16 tables' alpha range -10..45 deg (Stevens &
+/// Lewis Table 3.1-1 breakpoints, `configs/aircraft/f16/aero.toml`); allowed, the
+/// first gives the book's numbers (the Table 3.6-2 test); 140 ft/s (40.3 deg) is in
+/// range and trims with the default.
+#[test]
+fn trim_beyond_the_tables_is_refused_naming_the_table() {
+    let ac = book(0.35);
+    for v in [130.0 * FT, 125.0 * FT] {
+        match trim(&ac, &TrimSpec::new(TrimKind::Level, v, 0.0)) {
+            Err(e @ TrimError::OutsideTable { .. }) => {
+                let TrimError::OutsideTable {
+                    model,
+                    ref table,
+                    variable,
+                    value,
+                    min,
+                    max,
+                } = e
+                else {
+                    unreachable!()
+                };
+                assert_eq!(
+                    (model, variable, min, max),
+                    ("aero", "alpha_deg", -10.0, 45.0),
+                    "{e}"
+                );
+                assert!(value > 45.0, "{e}");
+                let s = e.to_string();
+                assert!(
+                    s.contains(&format!("'{table}'")) && s.contains("alpha_deg"),
+                    "{s}"
+                );
+                eprintln!("{v} m/s: {s}");
+            }
+            other => panic!("{v} m/s: expected OutsideTable, got {other:?}"),
+        }
+    }
+    let t = trim(&ac, &TrimSpec::new(TrimKind::Level, 140.0 * FT, 0.0)).unwrap();
+    assert!((t.state.alpha_rad.to_degrees() - 40.3).abs() <= 0.05);
 }

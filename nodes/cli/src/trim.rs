@@ -44,6 +44,10 @@ pub struct TrimArgs {
     /// A pull-up at this pitch rate, rad/s.
     #[arg(long, value_name = "RAD_S", group = "kind")]
     pitch_rate_rad_s: Option<f64>,
+    /// Accept a trim that rests on a table's extrapolation (a variable beyond the
+    /// breakpoints of a table the model reads); refused by default, naming the table.
+    #[arg(long)]
+    allow_table_extrapolation: bool,
 }
 
 pub fn run(a: &TrimArgs) -> Result<()> {
@@ -92,6 +96,7 @@ pub fn run(a: &TrimArgs) -> Result<()> {
                 heading_rad: a.heading_rad,
                 gamma_rad: a.gamma_rad,
                 flight,
+                allow_table_extrapolation: a.allow_table_extrapolation,
             };
             let r = trim_request(&req, Path::new("."), "the command line's trim request")?;
             (req, r)
