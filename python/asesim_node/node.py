@@ -93,7 +93,10 @@ class Node:
         self.session = zenoh.open(zconf)
         self.keep = []
         self.senders = sorted({src for src, _ in config.inputs.values()})
-        self.route = {src_port: port for port, src_port in config.inputs.items()}
+        # (sender, its port) -> the input ports it feeds (one output may feed several).
+        self.route = {}
+        for port, src_port in config.inputs.items():
+            self.route.setdefault(src_port, []).append(port)
         self.missing = [f"{a}/{b}" for a, b in config.inputs.values()]
         self.sent = []
         # Subscribers first, then the liveliness token (whoever sees us can reach us).
@@ -228,8 +231,8 @@ class Node:
         raise NodeError(f"node '{self.name}': {msg}")
 
     def _deliver(self, src, sport, env):
-        port = self.route.get((src, sport))
-        if port is None:
+        ports = self.route.get((src, sport))
+        if not ports:
             return
         try:
             run_id, step, stage, kind, f = w.decode(env)
@@ -237,7 +240,8 @@ class Node:
             self._fail(f"message on {src}/{sport}: {e}")
         if run_id != self.run:
             self._fail(f"message on {src}/{sport}: message of run '{run_id}' on run '{self.run}'s key")
-        self.part.deliver(port, step, stage, kind, f)
+        for port in ports:
+            self.part.deliver(port, step, stage, kind, f)
 
     def _advance(self):
         """Advances the participant as far as its inputs allow and publishes what it
