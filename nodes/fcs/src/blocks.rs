@@ -133,6 +133,37 @@ pub enum Kind {
     Schedule {
         table: tables::Grid,
     },
+    /// Accelerometer: inputs `[n_x, n_y, n_z (g), p, q, r, p', q', r']` and optionally
+    /// the point's elastic acceleration `[a_x, a_y, a_z]` (structural frame); the load
+    /// factor along `axis` (0, 1, 2) at `r_m` ([`crate::sensors::load_factors_at`]).
+    SpecificForce {
+        r_m: [f64; 3],
+        axis: usize,
+    },
+    /// Vane: inputs `[V, alpha, beta, p, q, r]`; the local alpha (or beta) at `r_m`.
+    FlowAngle {
+        r_m: [f64; 3],
+        beta: bool,
+    },
+    /// Pitot-static probe: inputs `[V (true airspeed), h]`; the static or the total
+    /// pressure, Pa.
+    PitotStatic {
+        atmosphere: atmos::Atmosphere,
+        total: bool,
+    },
+    /// Air-data computer: inputs `[static, total pressure]`; impact pressure (Pa), Mach
+    /// or calibrated airspeed (m/s).
+    AirData {
+        measure: AirMeasure,
+    },
+}
+
+/// What an `air_data_computer` block computes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AirMeasure {
+    ImpactPressure,
+    Mach,
+    CalibratedAirspeed,
 }
 
 /// When a switch passes its first input.
@@ -332,6 +363,44 @@ impl Kind {
             }
             Kind::Lookup1 { table } | Kind::Lookup2 { table } => table.eval_by(|k| u[k]),
             Kind::Schedule { table } => table.eval_by(|k| u[1 + k]) * u[0],
+            Kind::SpecificForce { r_m, axis } => {
+                let el = if u.len() >= 12 {
+                    [u[9], u[10], u[11]]
+                } else {
+                    [0.0; 3]
+                };
+                let n = crate::sensors::load_factors_at(
+                    [u[0], u[1], u[2]],
+                    [u[3], u[4], u[5]],
+                    [u[6], u[7], u[8]],
+                    *r_m,
+                    el,
+                );
+                n[*axis]
+            }
+            Kind::FlowAngle { r_m, beta } => {
+                let (a, b) =
+                    crate::sensors::flow_angles_at(u[0], u[1], u[2], [u[3], u[4], u[5]], *r_m);
+                if *beta {
+                    b
+                } else {
+                    a
+                }
+            }
+            Kind::PitotStatic { atmosphere, total } => {
+                let air = atmosphere.at(u[1]);
+                if *total {
+                    air.pressure_pa
+                        * crate::sensors::total_over_static(u[0] / air.speed_of_sound_m_s)
+                } else {
+                    air.pressure_pa
+                }
+            }
+            Kind::AirData { measure } => match measure {
+                AirMeasure::ImpactPressure => u[1] - u[0],
+                AirMeasure::Mach => crate::sensors::mach_of_total_over_static(u[1] / u[0]),
+                AirMeasure::CalibratedAirspeed => crate::sensors::calibrated_airspeed(u[1] - u[0]),
+            },
         }
     }
 
@@ -482,6 +551,10 @@ impl Kind {
                 | Kind::Lookup2 { .. }
                 | Kind::Relay { .. }
                 | Kind::Schedule { .. }
+                | Kind::SpecificForce { .. }
+                | Kind::FlowAngle { .. }
+                | Kind::PitotStatic { .. }
+                | Kind::AirData { .. }
         )
     }
 

@@ -137,6 +137,10 @@ pub const BLOCK_TYPES: &[&str] = &[
     "lookup",
     "lookup_2d",
     "schedule",
+    "specific_force",
+    "flow_angle",
+    "pitot_static",
+    "air_data_computer",
 ];
 
 /// Where a signal's value comes from.
@@ -480,6 +484,17 @@ impl<'a> Fields<'a> {
             None => Ok(None),
             Some(toml::Value::String(s)) => Ok(Some(s.clone())),
             Some(v) => Err(self.err(key, format!("expected a string, got {}", v.type_str()))),
+        }
+    }
+    /// A body-axes position `[x, y, z]`, m (from the c.g.).
+    fn position(&mut self, key: &'static str) -> Result<[f64; 3], FcsError> {
+        let v = self.nums(key)?;
+        match v.as_slice() {
+            [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok([*x, *y, *z]),
+            _ => Err(self.err(
+                key,
+                format!("expected [x, y, z] in m (body axes from the c.g.), got {v:?}"),
+            )),
         }
     }
     /// The `extrapolate` field of a table block with `d` axes (absent: clamp).
@@ -1023,6 +1038,118 @@ fn primitive(
             let table =
                 crate::table::grid(vec![bp1, bp2], values, &ex).map_err(|m| f.err("values", m))?;
             (Kind::Lookup2 { table }, ins)
+        }
+        "specific_force" => {
+            let ins = f.refs("inputs")?;
+            if ins.len() != 9 && ins.len() != 12 {
+                return Err(f.err("inputs", format!("takes 9 signals [n_x, n_y, n_z, p, q, r, p_dot, q_dot, r_dot] or 12 (then the point's elastic acceleration [a_x, a_y, a_z], structural frame x aft, y right, z up), got {}", ins.len())));
+            }
+            let axis = match f.string_opt("axis")?.as_deref() {
+                Some("x") => 0,
+                Some("y") => 1,
+                Some("z") => 2,
+                other => {
+                    return Err(f.err(
+                        "axis",
+                        format!("expected \"x\", \"y\" or \"z\", got {other:?}"),
+                    ))
+                }
+            };
+            (
+                Kind::SpecificForce {
+                    r_m: f.position("position_m")?,
+                    axis,
+                },
+                ins,
+            )
+        }
+        "flow_angle" => {
+            let ins = f.refs("inputs")?;
+            if ins.len() != 6 {
+                return Err(f.err(
+                    "inputs",
+                    format!(
+                        "takes 6 signals [V, alpha, beta, p, q, r], got {}",
+                        ins.len()
+                    ),
+                ));
+            }
+            let beta = match f.string_opt("angle")?.as_deref() {
+                Some("alpha") => false,
+                Some("beta") => true,
+                other => {
+                    return Err(f.err(
+                        "angle",
+                        format!("expected \"alpha\" or \"beta\", got {other:?}"),
+                    ))
+                }
+            };
+            (
+                Kind::FlowAngle {
+                    r_m: f.position("position_m")?,
+                    beta,
+                },
+                ins,
+            )
+        }
+        "pitot_static" => {
+            let ins = f.refs("inputs")?;
+            if ins.len() != 2 {
+                return Err(f.err(
+                    "inputs",
+                    format!(
+                        "takes 2 signals [V (true airspeed, m/s), h (m)], got {}",
+                        ins.len()
+                    ),
+                ));
+            }
+            let atmosphere = match f.string_opt("atmosphere")?.as_deref() {
+                None | Some("us76") => atmos::Atmosphere::Us76,
+                Some("stevens_adc") => atmos::Atmosphere::StevensAdc,
+                Some(o) => {
+                    return Err(f.err(
+                        "atmosphere",
+                        format!("expected \"us76\" or \"stevens_adc\", got \"{o}\""),
+                    ))
+                }
+            };
+            let total = match f.string_opt("measure")?.as_deref() {
+                Some("static_pressure") => false,
+                Some("total_pressure") => true,
+                other => {
+                    return Err(f.err(
+                        "measure",
+                        format!(
+                            "expected \"static_pressure\" or \"total_pressure\", got {other:?}"
+                        ),
+                    ))
+                }
+            };
+            (Kind::PitotStatic { atmosphere, total }, ins)
+        }
+        "air_data_computer" => {
+            let ins = f.refs("inputs")?;
+            if ins.len() != 2 {
+                return Err(f.err(
+                    "inputs",
+                    format!(
+                        "takes 2 signals [static pressure, total pressure] (Pa), got {}",
+                        ins.len()
+                    ),
+                ));
+            }
+            let measure = match f.string_opt("measure")?.as_deref() {
+                Some("impact_pressure") => crate::blocks::AirMeasure::ImpactPressure,
+                Some("mach") => crate::blocks::AirMeasure::Mach,
+                Some("calibrated_airspeed") => crate::blocks::AirMeasure::CalibratedAirspeed,
+                other => {
+                    return Err(f.err(
+                        "measure",
+                        format!("expected \"impact_pressure\", \"mach\" or \"calibrated_airspeed\", got {other:?}"),
+                    ))
+                }
+            };
+            (Kind::AirData { measure }, ins)
         }
         "schedule" => {
             let mut ins = one(f)?;

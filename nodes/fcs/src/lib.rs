@@ -150,6 +150,15 @@
 //! | `product` | `inputs` `ops` ("**/") | |
 //! | `lookup`, `lookup_2d` | `input` `breakpoints` `values`; `inputs` `breakpoints1` `breakpoints2` `values` (rows); `extrapolate` ("clamp") | linear between breakpoints |
 //! | `schedule` | `input` `by` (1 or 2 signals) `variable` ("dynamic_pressure", "mach", "altitude") `breakpoints` `gains` (or `breakpoints1` `breakpoints2` `gains` rows); `extrapolate` ("clamp") | K(v) u |
+//! | `specific_force` | `inputs` [n_x, n_y, n_z, p, q, r, p', q', r'] (+ [a_x, a_y, a_z] elastic, structural frame) `position_m` [x, y, z] from the c.g. `axis` ("x", "y", "z") | accelerometer: load factor at the point, g ([`sensors`]) |
+//! | `flow_angle` | `inputs` [V, alpha, beta, p, q, r] `position_m` `angle` ("alpha", "beta") | vane: local flow angle, rad |
+//! | `pitot_static` | `inputs` [V, h] `measure` ("static_pressure", "total_pressure") `atmosphere` ("us76") | Pa; Rayleigh's pitot formula above Mach 1 |
+//! | `air_data_computer` | `inputs` [static, total pressure] `measure` ("impact_pressure", "mach", "calibrated_airspeed") | Pa, 1, m/s |
+//!
+//! The library (`configs/fcs/library.toml`) puts the sensor blocks together with their
+//! lags: `accelerometer_at` (three axes at a point, the whole rigid-body kinematics plus
+//! the elastic acceleration), `vanes_at` (alpha and beta), `pitot_static_system`
+//! (pneumatic lags, then impact pressure, Mach and calibrated airspeed).
 //!
 //! Lookups and schedules are tables of the shared [`tables`] crate, the aerodynamic
 //! tables' implementation: `extrapolate = "clamp"` (the default) holds the end value,
@@ -236,9 +245,10 @@ pub mod expr;
 pub mod fields;
 pub mod linear;
 mod sampled;
+pub mod sensors;
 pub mod table;
 
-pub use blocks::{Criterion, Kind, Linear};
+pub use blocks::{AirMeasure, Criterion, Kind, Linear};
 pub use config::{unit_from_field, BLOCK_TYPES};
 pub use diagram::{Block, BodePoint, FcsModule, LinearModel};
 pub use error::FcsError;
