@@ -27,6 +27,9 @@
 // main.rs, as part of the bench command).
 #[path = "bench_scale.rs"]
 mod bench_scale;
+// `--recording`: the recording's cost in-process and that of each encoding.
+#[path = "bench_record.rs"]
+mod bench_record;
 
 use crate::placement::{self, Cpus};
 use anyhow::{anyhow, bail, Context, Result};
@@ -116,6 +119,13 @@ pub struct BenchArgs {
     /// against every resource, at every message).
     #[arg(long)]
     rtt_tables: bool,
+    /// Only the recording's cost, in-process: the run with nothing recorded, recorded as
+    /// `asesim run` records (writer thread) and with the writer in the run's thread, side
+    /// by side (wall and CPU time per step), then each encoding's cost per message and
+    /// bytes per simulated second (JSON as recorded, protobuf), e.g.
+    /// `asesim bench --recording --scenario configs/scenarios/f16_complete.toml`.
+    #[arg(long)]
+    recording: bool,
     /// Only the round trip, for these payload sizes in bytes (a list: `256,65536`), on
     /// this process's cpus (run it under taskset to place it), e.g. with
     /// --zenoh-config to compare zenoh options.
@@ -257,6 +267,9 @@ pub fn run(a: &BenchArgs) -> Result<()> {
     }
     if !a.rtt_bytes.is_empty() {
         return rtt_sizes(a, &transports);
+    }
+    if a.recording {
+        return bench_record::run(&a.scenario, a.steps, a.min_wall_s);
     }
     let recorders = recorders(a)?;
     if let Some(label) = &a.child {

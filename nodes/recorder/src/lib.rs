@@ -13,6 +13,12 @@
 //! the files' common folder; times 0), listed with its SHA-256 in metadata
 //! [`FILES_METADATA`], with what `asesim rerun` needs besides in [`RERUN_METADATA`].
 //!
+//! The JSON formatting, the Foxglove derivation, zstd and the MCAP framing run on a
+//! writer thread of the recorder's own ([`out`]); the run's thread keeps a copy of each
+//! message and the order. The file is the same bytes as with the writing in the run's
+//! thread ([`Recorder::set_writer_thread`]), and what a killed recorder leaves on disk
+//! is the same ([`CRASH_LOSS_S`]).
+//!
 //! Created with [`Recorder::create_with_foxglove`], Foxglove-native channels (`foxglove.FrameTransform`,
 //! `foxglove.SceneUpdate`, `foxglove.Log`) derived from the recorded payloads are
 //! written beside the raw ones (see [`foxglove`]).
@@ -30,10 +36,11 @@
 pub mod divergence;
 pub mod foxglove;
 pub mod geometry;
+pub mod out;
 
 use lockstep::{Scenario, Sink};
 use mcap::records::{MessageHeader, Metadata};
-use mcap::{Compression, WriteOptions, Writer};
+use mcap::{Compression, WriteOptions};
 use msgs::Payload;
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
@@ -78,7 +85,6 @@ pub enum Ending {
 struct Channel {
     id: u16,
     topic: String,
-    sequence: u32,
     /// The payload kind of the output: a message of another kind is refused.
     kind: msgs::PayloadKind,
 }
@@ -104,23 +110,64 @@ pub fn chunk_steps(dt_s: f64) -> u64 {
     }
 }
 
+/// Written slots whose buffers are kept for reuse (beyond that they are freed: a
+/// distributed run may have had many slots pending once).
+const SPARE_SLOTS: usize = 8;
+
+/// Writes the JSON form of `payload` into `buf` (its bytes replaced), the same bytes as
+/// [`Payload::to_json`] but into a buffer that is reused: the payload enum is written
+/// with serde_json's own serializer (`{"Kind":...}`, compact) and the wrapper removed,
+/// so the inner JSON is serde_json's for the inner struct, byte for byte.
+pub fn payload_json_into(payload: &Payload, buf: &mut Vec<u8>) -> Result<(), serde_json::Error> {
+    buf.clear();
+    serde_json::to_writer(&mut *buf, payload)?;
+    let name = payload.kind().name().as_bytes();
+    let pre = name.len() + 4;
+    let wrapped = buf.len() > pre
+        && buf.get(..2) == Some(b"{\"")
+        && buf.get(2..2 + name.len()) == Some(name)
+        && buf.get(pre - 2..pre) == Some(b"\":")
+        && buf.last() == Some(&b'}');
+    if wrapped {
+        let end = buf.len() - 1;
+        buf.copy_within(pre..end, 0);
+        buf.truncate(end - pre);
+    } else {
+        // Not the externally tagged form (a change of the enum's serde attributes):
+        // the inner struct's own JSON.
+        *buf = payload.to_json()?;
+    }
+    Ok(())
+}
+
+/// The JSON form of a message kept as wire bytes ([`msgs::encode_into`]).
+fn wire_to_json(wire: &[u8]) -> Result<Vec<u8>, String> {
+    let m = msgs::decode_stamped(wire, "").map_err(|e| e.to_string())?;
+    let mut json = Vec::new();
+    payload_json_into(&m.payload, &mut json).map_err(|e| e.to_string())?;
+    Ok(json)
+}
+
 /// An MCAP file being written.
 pub struct Recorder {
     path: PathBuf,
-    writer: Option<Writer<BufWriter<File>>>,
+    writer: Option<out::Out>,
     channels: Vec<Channel>,
     /// node index -> index of its first channel.
     node_offset: Vec<usize>,
     by_topic: HashMap<(String, String), usize>,
     pending: BTreeMap<(u64, u8), Vec<Option<Vec<u8>>>>,
+    /// Message buffers and slots already written, for reuse: no allocation per message.
+    spare_bufs: Vec<Vec<u8>>,
+    spare_slots: Vec<Vec<Option<Vec<u8>>>>,
     stages: bool,
-    t0_s: f64,
     dt_s: f64,
     last_step: u64,
     /// Steps whose stage-1 messages are all written.
     complete_steps: u64,
     messages: u64,
-    fox: Option<Fox>,
+    /// Whether the Foxglove channels are derived (on the writer's side, [`out::Out`]).
+    fox_on: bool,
     /// `[run.stop_on_divergence]`, and its verdict once reached.
     watch: Option<divergence::Watcher>,
     diverged: Option<divergence::Verdict>,
@@ -172,7 +219,7 @@ pub fn media_type(name: &str) -> &'static str {
 /// Writes every file the run read as an attachment (times 0: the same bytes on every
 /// run), then the `asesim.files` and `asesim.rerun` metadata.
 fn write_inputs(
-    w: &mut Writer<BufWriter<File>>,
+    w: &mut out::McapWriter,
     scenario: &Scenario,
     inputs: &lockstep::files::InputFiles,
     run_id: &str,
@@ -301,7 +348,6 @@ impl Recorder {
                 channels.push(Channel {
                     id,
                     topic: t,
-                    sequence: 0,
                     kind: o.kind,
                 });
             }
@@ -431,28 +477,47 @@ impl Recorder {
         // The opening records on disk at once: a recorder killed before its first
         // chunk closes still leaves a file that says what run it was.
         w.flush().map_err(mc)?;
+        let fox_on = fox.is_some();
         Ok(Self {
             watch,
             diverged: None,
             written: None,
             path: path.to_owned(),
-            writer: Some(w),
+            writer: Some(out::Out::new(out::Tail::new(
+                w,
+                channels
+                    .iter()
+                    .map(|c| (c.id, 0, c.topic.clone()))
+                    .collect(),
+                fox,
+                scenario.run().t0_s,
+                scenario.run().dt_s,
+                path.to_owned(),
+            ))),
             channels,
             node_offset,
             by_topic,
             pending: BTreeMap::new(),
+            spare_bufs: Vec::new(),
+            spare_slots: Vec::new(),
             stages: scenario.file.record.stages,
-            t0_s: scenario.run().t0_s,
             dt_s: scenario.run().dt_s,
             last_step: scenario.last_step,
             complete_steps: 0,
             messages: 0,
-            fox,
+            fox_on,
         })
     }
 
     pub fn path(&self) -> &Path {
         &self.path
+    }
+
+    /// Moves the compression and writing onto a thread of its own (`true`, the
+    /// default) or into the caller's thread (`false`, e.g. to measure its cost there);
+    /// the file is the same bytes either way. Returns whether it is threaded now.
+    pub fn set_writer_thread(&mut self, on: bool) -> bool {
+        self.writer.as_mut().is_some_and(|w| w.set_thread(on))
     }
 
     /// Number of messages written so far.
@@ -482,8 +547,9 @@ impl Recorder {
     /// only at points that are the same on every run of one configuration (see
     /// [`foxglove::Deriver::event`]).
     pub fn log_event(&mut self, level: u8, text: String) {
-        if let Some(f) = self.fox.as_mut() {
-            f.deriver.event(level, text);
+        if let (true, Some(w)) = (self.fox_on, self.writer.as_mut()) {
+            // A writer that failed says so at the next chunk boundary or the finish.
+            let _ = w.event(level, text);
         }
     }
 
@@ -539,16 +605,21 @@ impl Recorder {
                 "more than {MAX_PENDING_SLOTS} steps and stages wait for messages: a sender is far ahead of the others"
             )));
         }
-        let json = payload.to_json().map_err(|e| refuse(e.to_string()))?;
+        // Kept as its wire bytes (a copy at memory speed into a reused buffer); the
+        // writer's side turns it into JSON (out.rs).
+        let mut wire = self.spare_bufs.pop().unwrap_or_default();
+        msgs::encode_into("", step, stage, payload, &mut wire);
         let n = self.channels.len();
-        let slot = self
-            .pending
-            .entry((step, stage))
-            .or_insert_with(|| vec![None; n]);
+        let spare_slots = &mut self.spare_slots;
+        let slot = self.pending.entry((step, stage)).or_insert_with(|| {
+            let mut s = spare_slots.pop().unwrap_or_default();
+            s.resize(n, None);
+            s
+        });
         if slot[channel].is_some() {
             return Err(refuse(format!("a second message for stage {stage}")));
         }
-        slot[channel] = Some(json);
+        slot[channel] = Some(wire);
         self.flush_complete()
     }
 
@@ -557,12 +628,29 @@ impl Recorder {
             if entry.get().iter().any(Option::is_none) {
                 break;
             }
-            let ((step, stage), slot) = entry.remove_entry();
+            let ((step, stage), mut slot) = entry.remove_entry();
             let watched = match (&self.watch, stage) {
-                (Some(w), 1) => slot.get(w.channel).cloned().flatten(),
+                (Some(w), 1) => match slot.get(w.channel).and_then(|d| d.as_deref()) {
+                    Some(wire) => Some(wire_to_json(wire).map_err(|message| {
+                        RecordError::Payload {
+                            topic: self
+                                .channels
+                                .get(w.channel)
+                                .map(|c| c.topic.clone())
+                                .unwrap_or_default(),
+                            step,
+                            message,
+                        }
+                    })?),
+                    None => None,
+                },
                 _ => None,
             };
-            self.write_slot(step, stage, slot)?;
+            self.write_slot(step, stage, &slot)?;
+            self.recycle(&mut slot);
+            if self.spare_slots.len() < SPARE_SLOTS {
+                self.spare_slots.push(slot);
+            }
             self.written = Some((step, stage));
             if stage == 1 {
                 self.complete_steps = self.complete_steps.max(step + 1);
@@ -587,45 +675,30 @@ impl Recorder {
         Ok(())
     }
 
+    /// Keeps the buffers of a written slot for the next messages.
+    fn recycle(&mut self, slot: &mut Vec<Option<Vec<u8>>>) {
+        for b in slot.drain(..).flatten() {
+            if self.spare_bufs.len() < SPARE_SLOTS * self.channels.len() {
+                self.spare_bufs.push(b);
+            }
+        }
+    }
+
     fn write_slot(
         &mut self,
         step: u64,
         stage: u8,
-        slot: Vec<Option<Vec<u8>>>,
+        slot: &[Option<Vec<u8>>],
     ) -> Result<(), RecordError> {
-        let frac = lockstep::STAGE_FRACTION[usize::from(stage.clamp(1, 4) - 1)];
-        let t_s = lockstep::scenario::stage_time(self.t0_s, self.dt_s, step, frac);
-        // Simulation time in ns; MCAP times are unsigned, so a negative t0 is clamped.
-        let t_ns = (t_s * 1e9).round().max(0.0) as u64;
         let Some(w) = self.writer.as_mut() else {
             return Ok(());
         };
-        for (ch, data) in self.channels.iter_mut().zip(&slot) {
-            let Some(data) = data else { continue };
-            w.write_to_known_channel(
-                &MessageHeader {
-                    channel_id: ch.id,
-                    sequence: ch.sequence,
-                    log_time: t_ns,
-                    publish_time: t_ns,
-                },
-                data,
-            )
-            .map_err(|e| RecordError::Mcap {
-                path: self.path.clone(),
-                message: e.to_string(),
-            })?;
-            ch.sequence = ch.sequence.wrapping_add(1);
-            self.messages += 1;
-        }
-        if stage == 1 {
-            if let Some(fox) = self.fox.as_mut() {
-                let refs: Vec<Option<&[u8]>> = slot.iter().map(|d| d.as_deref()).collect();
-                let derived = fox.deriver.step(step, t_ns, &refs);
-                write_derived(w, fox, &self.path, t_ns, derived)?;
-            }
-        }
-        Ok(())
+        let messages = slot
+            .iter()
+            .enumerate()
+            .filter_map(|(i, d)| d.as_deref().map(|d| (i, d)));
+        self.messages += messages.clone().count() as u64;
+        w.write_slot(step, stage, messages)
     }
 
     /// Closes the current chunk and hands the file to the OS (see [`CRASH_LOSS_S`]).
@@ -633,10 +706,7 @@ impl Recorder {
         let Some(w) = self.writer.as_mut() else {
             return Ok(());
         };
-        w.flush().map_err(|e| RecordError::Mcap {
-            path: self.path.clone(),
-            message: e.to_string(),
-        })
+        w.flush()
     }
 
     /// Drops what is pending (steps or stages not every channel reached: the file ends
@@ -656,15 +726,6 @@ impl Recorder {
         let Some(mut w) = self.writer.take() else {
             return Ok(());
         };
-        let mc = |e: mcap::McapError| RecordError::Mcap {
-            path: self.path.clone(),
-            message: e.to_string(),
-        };
-        if let Some(fox) = self.fox.as_mut() {
-            let derived = fox.deriver.finish(&ending, complete_steps);
-            let t_ns = fox.deriver.last_time_ns();
-            write_derived(&mut w, fox, &self.path, t_ns, derived)?;
-        }
         let mut md = BTreeMap::new();
         let (status, reason) = match &ending {
             Ending::Complete => ("complete", String::new()),
@@ -685,19 +746,18 @@ impl Recorder {
         md.insert("reason".to_owned(), reason);
         md.insert("complete_steps".to_owned(), complete_steps.to_string());
         md.insert("messages".to_owned(), messages.to_string());
-        w.write_metadata(&Metadata {
+        let end = Metadata {
             name: "asesim.end".to_owned(),
             metadata: md,
-        })
-        .map_err(mc)?;
-        w.finish().map_err(mc)?;
-        Ok(())
+        };
+        // The Foxglove channels' ending, this metadata, the summary and the index.
+        w.finish(ending, complete_steps, end)
     }
 }
 
 /// Writes derived Foxglove messages (all stamped `t_ns`) to their channels.
 fn write_derived(
-    w: &mut Writer<BufWriter<File>>,
+    w: &mut out::McapWriter,
     fox: &mut Fox,
     path: &Path,
     t_ns: u64,
