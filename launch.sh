@@ -3,13 +3,14 @@
 # recorder as separate processes over zenoh on loopback (or all in one process with
 # --in-process), and prints a summary.
 #
-#   ./launch.sh [SCENARIO.toml] [--out FILE.mcap | --out-dir DIR] [--realtime X] [--in-process] [--run-id ID] [--foxglove] [--cpus LIST|auto|none] [--colocate NODE,NODE...]... [--assess CHANNEL]...
+#   ./launch.sh [SCENARIO.toml] [--out FILE.mcap | --out-dir DIR] [--realtime X] [--in-process] [--run-id ID] [--no-foxglove] [--cpus LIST|auto|none] [--colocate NODE,NODE...]... [--assess CHANNEL]...
 #
 # With no SCENARIO it runs the project's default scenario, the paper's missiles-on check
 # case (configs/scenarios/f16_missiles_on.toml), and prints the stability assessment of
 # its roll rate. --assess /node/port:field (repeatable) assesses those channels after any
 # run. Recordings go to recordings/ unless --out says otherwise. Builds in release mode
-# first if needed.
+# first if needed. Every recording carries the Foxglove channels (3D aircraft, frames,
+# log) unless --no-foxglove.
 #
 # CPU placement (--cpus, distributed runs): `auto` (the default) puts the nodes of the
 # run on one cpu of those this script may use (start it under `taskset -c 1-2` to choose
@@ -23,13 +24,16 @@
 # summary shows the wires that cross processes and the critical path that remains).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
-default="$root/configs/scenarios/f16_missiles_on.toml"
+# Started from the clone's root (as the README does), the default paths are relative:
+# what the run prints and records then names no folder of a particular machine.
+if [ "$(pwd)" = "$root" ]; then here=""; else here="$root/"; fi
+default="${here}configs/scenarios/f16_missiles_on.toml"
 
 scenario=""
 args=()
 assess=()
 out=""
-out_dir="$root/recordings"
+out_dir="${here}recordings"
 while [ $# -gt 0 ]; do
   case "$1" in
     -h|--help)
@@ -47,7 +51,7 @@ while [ $# -gt 0 ]; do
     --realtime|--run-id|--hang-timeout-s|--cpus|--colocate)
       [ $# -ge 2 ] || { echo "launch.sh: $1 needs a value" >&2; exit 2; }
       args+=("$1" "$2"); shift 2 ;;
-    --in-process|--foxglove)
+    --in-process|--foxglove|--no-foxglove)
       args+=("$1"); shift ;;
     -*)
       echo "launch.sh: unknown option $1 (see --help)" >&2; exit 2 ;;

@@ -22,6 +22,11 @@ fn run(out: &std::path::Path, extra: &[&str]) -> Recording {
 fn assert_same_payloads(a: &Recording, b: &Recording) {
     assert_eq!(a.channels, b.channels);
     for (topic, ma) in &a.messages {
+        // The Foxglove log's first line names the run id (which differs between the
+        // runs compared here); the recorded outputs are the payloads.
+        if topic == "/foxglove/log" {
+            continue;
+        }
         let mb = &b.messages[topic];
         assert_eq!(ma.len(), mb.len(), "{topic}: message counts differ");
         for (i, (x, y)) in ma.iter().zip(mb).enumerate() {
@@ -37,8 +42,14 @@ fn distributed_equals_in_process_byte_for_byte() {
     let inproc = run(&d.join("inproc.mcap"), &["--in-process"]);
     assert_same_payloads(&dist, &inproc);
     // 2000 steps of 0.01 s: 2001 boundary values (t = 0 .. 20 s) on each of 4 channels.
-    assert_eq!(dist.messages.len(), 4);
-    for (topic, m) in &dist.messages {
+    // (Besides the Foxglove log, which every recording carries by default.)
+    let outputs: Vec<_> = dist
+        .messages
+        .iter()
+        .filter(|(t, _)| !t.starts_with("/foxglove/"))
+        .collect();
+    assert_eq!(outputs.len(), 4, "{:?}", dist.messages.keys());
+    for (topic, m) in outputs {
         assert_eq!(m.len(), 2001, "{topic}");
     }
     // The whole file is the same: messages are written in (step, stage, channel) order
@@ -81,7 +92,13 @@ fn recording_has_schemas_metadata_and_the_exact_final_state() {
     let d = scratch("recording");
     let rec = run(&d.join("osc.mcap"), &[]);
     for (topic, (schema, schema_enc, msg_enc)) in &rec.channels {
-        assert!(schema.starts_with("asesim."), "{topic}: schema {schema}");
+        // The outputs' own schemas, and the Foxglove log's (on by default).
+        let want = if topic.starts_with("/foxglove/") {
+            "foxglove."
+        } else {
+            "asesim."
+        };
+        assert!(schema.starts_with(want), "{topic}: schema {schema}");
         assert_eq!(schema_enc, "jsonschema", "{topic}");
         assert_eq!(msg_enc, "json", "{topic}");
     }

@@ -55,7 +55,12 @@ fn an_unstable_run_stops_early_and_a_stable_one_runs_to_the_end() {
     assert!(end["diverged_damping_ratio"].parse::<f64>().unwrap() < 0.0);
     assert!(end["reason"].contains("diverges at t = 30 s"), "{end:?}");
     // Steps recorded == steps completed: every channel holds steps 0..=600 and no more.
-    for (topic, m) in &rec.messages {
+    // (The recorded outputs; the Foxglove channels, on by default, hold fewer.)
+    for (topic, m) in rec
+        .messages
+        .iter()
+        .filter(|(t, _)| !t.starts_with("/foxglove/"))
+    {
         assert_eq!(m.len(), 601, "{topic}");
         assert_eq!(m.last().unwrap().log_time, 30_000_000_000, "{topic}");
     }
@@ -77,7 +82,11 @@ fn an_unstable_run_stops_early_and_a_stable_one_runs_to_the_end() {
         &[],
     );
     assert_eq!(ok.metadata["asesim.end"]["status"], "complete");
-    for (topic, m) in &ok.messages {
+    for (topic, m) in ok
+        .messages
+        .iter()
+        .filter(|(t, _)| !t.starts_with("/foxglove/"))
+    {
         assert_eq!(m.len(), 3001, "{topic}");
     }
 }

@@ -102,12 +102,19 @@ def main():
             attached = {a.name: a.data for a in reader.iter_attachments()}
         expected = {f"/{n['name']}/{p}" for n in sc["node"] for p in
                     (["state"] if n["module"] == "mass" else ["force_on_a", "force_on_b"])}
-        check("one channel per output topic", set(channels) == expected, f"{sorted(channels)} vs {sorted(expected)}")
+        # Every recording carries the Foxglove log by default (no aircraft here: no
+        # frames or scene); the rest is one channel per output.
+        fox = {t for t, (s, _) in channels.items() if s.name.startswith("foxglove.")}
+        check("the Foxglove log, by default", fox == {"/foxglove/log"}, str(sorted(fox)))
+        check("one channel per output topic", set(channels) - fox == expected, f"{sorted(channels)} vs {sorted(expected)}")
         for topic, (schema, channel) in sorted(channels.items()):
+            if topic in fox:
+                continue
             check(f"{topic}: jsonschema schema {schema.name}", schema.encoding == "jsonschema" and schema.name.startswith("asesim."))
             check(f"{topic}: json messages", channel.message_encoding == "json")
             js = json.loads(schema.data)
-            props = set(js.get("properties", {}))
+            # (patternProperties: the fields msgs keeps out of the viewers' parser.)
+            props = set(js.get("properties", {})) | {p.strip("^$") for p in js.get("patternProperties", {})}
             bad = [m for m in msgs[topic] if set(json.loads(m.data)) != props]
             check(f"{topic}: every message has exactly the schema's fields", not bad and props, f"{len(bad)} bad")
             check(f"{topic}: {steps + 1} messages (one per step)", len(msgs[topic]) == steps + 1, str(len(msgs[topic])))

@@ -32,8 +32,21 @@ fn f16_level_distributed_equals_in_process_byte_for_byte() {
     let rec = read_mcap(&d.join("dist.mcap"));
     // 2000 steps of 0.01 s: 2001 boundary values on each channel of the four nodes
     // (rigid state and accelerations, aero loads, engine thrust, controls).
-    assert_eq!(rec.messages.len(), 5, "{:?}", rec.messages.keys());
-    for (topic, m) in &rec.messages {
+    // Besides the Foxglove channels (frames, scene, log), on by default.
+    let outputs: Vec<_> = rec
+        .messages
+        .iter()
+        .filter(|(t, _)| !t.starts_with("/foxglove/"))
+        .collect();
+    assert_eq!(outputs.len(), 5, "{:?}", rec.messages.keys());
+    for t in ["/foxglove/transforms", "/foxglove/scene", "/foxglove/log"] {
+        assert!(
+            rec.messages.contains_key(t),
+            "{t}: {:?}",
+            rec.messages.keys()
+        );
+    }
+    for (topic, m) in outputs {
         assert_eq!(m.len(), 2001, "{topic}");
     }
     // Trimmed: it stays at 3000 m (see nodes/aero/tests/scenario.rs for the bound).

@@ -53,8 +53,14 @@ fn check_recording(path: &std::path::Path, node: &str) {
     let complete: usize = end["complete_steps"].parse().unwrap();
     assert!(complete > 10, "only {complete} steps recorded");
     // Every completed step is there, on every channel, in order.
-    assert_eq!(rec.messages.len(), 4);
-    for (topic, m) in &rec.messages {
+    // (Besides the Foxglove log, which every recording carries by default.)
+    let outputs: Vec<_> = rec
+        .messages
+        .iter()
+        .filter(|(t, _)| !t.starts_with("/foxglove/"))
+        .collect();
+    assert_eq!(outputs.len(), 4, "{:?}", rec.messages.keys());
+    for (topic, m) in outputs {
         assert!(
             m.len() >= complete,
             "{topic}: {} messages for {complete} complete steps",

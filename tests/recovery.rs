@@ -100,8 +100,14 @@ fn a_recorder_killed_mid_run_leaves_a_recoverable_prefix_of_the_run() {
         "{}",
         r.stdout
     );
-    assert_eq!(rec.messages.len(), 4);
-    for (topic, m) in &rec.messages {
+    // (Besides the Foxglove log, which every recording carries by default.)
+    let outputs: Vec<_> = rec
+        .messages
+        .iter()
+        .filter(|(t, _)| !t.starts_with("/foxglove/"))
+        .collect();
+    assert_eq!(outputs.len(), 4, "{:?}", rec.messages.keys());
+    for (topic, m) in outputs {
         assert_eq!(m.len(), steps, "{topic}");
         // The same values, bit for bit, as the undisturbed run.
         assert_eq!(m[..], reference.messages[topic][..steps], "{topic}");
@@ -140,7 +146,12 @@ fn interrupted_in_process_run_is_finalized(sig: Signal, name: &str) {
     assert!(end["reason"].contains("interrupted"), "{}", end["reason"]);
     let steps: usize = end["complete_steps"].parse().unwrap();
     assert!(steps > 1000 && steps < 2_000_001, "{steps} steps");
-    for (topic, m) in &rec.messages {
+    // (The recorded outputs; the Foxglove channels, on by default, hold fewer.)
+    for (topic, m) in rec
+        .messages
+        .iter()
+        .filter(|(t, _)| !t.starts_with("/foxglove/"))
+    {
         assert_eq!(m.len(), steps, "{topic}");
         assert_eq!(m.last().unwrap().log_time, (steps as u64 - 1) * 10_000_000);
     }

@@ -312,6 +312,10 @@ pub struct DeployArgs {
     /// on one cpu, as `asesim run` does) or a cpu list (`0`, `0,1`, `0-1`).
     #[arg(long, value_name = "LIST|auto|none", default_value = "none")]
     cpus: crate::placement::Cpus,
+    /// Leave the Foxglove channels (frames, aircraft scene, log) out of the recording
+    /// of the host that runs the recorder (they are written by default).
+    #[arg(long)]
+    no_foxglove: bool,
 }
 
 pub fn run(a: &DeployArgs) -> Result<()> {
@@ -408,6 +412,9 @@ pub fn run(a: &DeployArgs) -> Result<()> {
                             .with_context(|| format!("cannot create {}", dir.display()))?;
                     }
                     c.arg("--out").arg(out);
+                    if !a.no_foxglove {
+                        c.arg("--foxglove");
+                    }
                     c
                 }
                 node => {

@@ -5,6 +5,7 @@ mod bench;
 mod deploy;
 mod fcs;
 mod launch;
+mod layout;
 mod linearize;
 mod modes;
 mod placement;
@@ -34,6 +35,7 @@ Examples:
   asesim plot recordings/oscillator.mcap --channel /mass_a/state:position_m --out fig.png
   asesim compare a.mcap b.mcap --tol 1e-12                 # exits non-zero above the tolerance
   asesim recover cut.mcap --out whole.mcap                 # an indexed copy of what a killed recorder left
+  asesim layout recordings/f16_missiles_on.mcap            # its Foxglove layout: f16_missiles_on.layout.json
   asesim trim configs/trim/f16_level_150ms_3000m.toml      # steady flight of the F-16
   asesim modes configs/beams/goland_wing.toml --out /tmp/goland_modes.toml
   asesim assess recordings/oscillator.mcap --window 2..20   # frequency, damping of each mode
@@ -82,8 +84,12 @@ enum Cmd {
         /// Seconds of heartbeat silence after which a node is taken as hung.
         #[arg(long, default_value_t = 1.5)]
         hang_timeout_s: f64,
-        /// Also record Foxglove channels (3D scene, transforms, log): see docs/foxglove.md.
+        /// Leave out the Foxglove channels (frames, 3D aircraft scene, log) that every
+        /// recording carries by default: see docs/foxglove.md.
         #[arg(long)]
+        no_foxglove: bool,
+        /// The default (kept so that older command lines still run).
+        #[arg(long, hide = true, conflicts_with = "no_foxglove")]
         foxglove: bool,
         /// Where the processes of a distributed run go: `auto` (the nodes on one cpu
         /// of those this process may use, the coordinator and the recorder on the
@@ -125,6 +131,9 @@ enum Cmd {
     Plot(viz::PlotArgs),
     /// Add the Foxglove channels (3D scene, transforms, log) to a recording made without them.
     Foxglove(viz::FoxgloveArgs),
+    /// A Foxglove layout made from the channels a recording has (3D aircraft upright,
+    /// roll rate and other plots, run log): import it, then open the recording.
+    Layout(layout::LayoutArgs),
     /// Rebuild a readable, indexed recording from the sound part of one that was cut
     /// (its recorder killed) or damaged: what was kept and where the original stopped.
     Recover(viz::RecoverArgs),
@@ -175,7 +184,8 @@ fn run(cli: Cli) -> Result<()> {
             in_process,
             run_id,
             hang_timeout_s,
-            foxglove,
+            no_foxglove,
+            foxglove: _,
             cpus,
             colocate,
         } => {
@@ -217,7 +227,7 @@ fn run(cli: Cli) -> Result<()> {
                 run_id,
                 hang_timeout_s,
                 quiet: false,
-                foxglove,
+                foxglove: !no_foxglove,
                 plan: p.plan(0),
                 placement: p.describe(),
                 colocate: launch::parse_colocate(&s, &colocate)?,
@@ -261,6 +271,7 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Compare(a) => viz::compare(&a),
         Cmd::Plot(a) => viz::plot(&a),
         Cmd::Foxglove(a) => viz::foxglove(&a),
+        Cmd::Layout(a) => layout::run(&a),
         Cmd::Recover(a) => viz::recover(&a),
         Cmd::Trim(a) => trim::run(&a),
         Cmd::Modes(a) => modes::run(&a),

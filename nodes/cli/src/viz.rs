@@ -164,7 +164,8 @@ pub fn foxglove(a: &FoxgloveArgs) -> Result<()> {
     };
     let n = mcaptools::foxglove::add_foxglove(&rec, &out, &opt)?;
     println!(
-        "{} ({n} Foxglove messages; layout configs/foxglove/asesim.json)",
+        "{} ({n} Foxglove messages; a layout for it: asesim layout {})",
+        out.display(),
         out.display()
     );
     Ok(())
