@@ -259,3 +259,22 @@ fn bad_sensor_blocks_name_the_field() {
         assert!(e.field.contains(field) && s.contains(words), "{s}");
     }
 }
+
+/// The example of docs/fcs.md ("Sensors that see the whole motion") loads as written
+/// (its include pointed at the library), with the input ports it names.
+#[test]
+fn the_docs_example_loads() {
+    let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let doc = std::fs::read_to_string(root.join("docs/fcs.md")).unwrap();
+    let sec = &doc[doc.find("## Sensors that see the whole motion").unwrap()..];
+    let start = sec.find("```toml\n").unwrap() + 8;
+    let text = &sec[start..start + sec[start..].find("```").unwrap()];
+    let text = text.replace(
+        "\"../../fcs/library.toml\"",
+        &format!("{:?}", library_path().display().to_string()),
+    );
+    let m = util::load(&text).unwrap_or_else(|e| panic!("{e}\n{text}"));
+    use lockstep::Module;
+    let ports: Vec<String> = m.inputs().iter().map(|i| i.name.clone()).collect();
+    assert_eq!(ports, ["accel", "state", "elastic"]);
+}
