@@ -42,6 +42,20 @@ fn python_node(class: &str, scen: &Path, node: &str, run_id: &str, zenoh: &[Stri
     c
 }
 
+/// The recorder of a run started by hand, writing the Foxglove channels as
+/// `asesim run` (the reference) does by default, so the two files can be equal.
+fn recorder(scen: &Path, run_id: &str, out: &Path, zenoh: &[String]) -> Command {
+    let mut c = Command::new(asesim_tests::bin("asesim-recorder"));
+    c.arg("--out")
+        .arg(out)
+        .arg("--foxglove")
+        .arg("--scenario")
+        .arg(scen)
+        .args(["--run-id", run_id])
+        .args(zenoh);
+    c
+}
+
 fn python_coupling(scen: &Path, run_id: &str, zenoh: &[String]) -> Command {
     python_node(
         "python/examples/coupling.py:Coupling",
@@ -65,7 +79,8 @@ fn a_python_coupling_node_gives_the_rust_nodes_recording_byte_for_byte() {
         "clock",
         command(&scen, run_id, "clock", &out, &hub_opts(&hub)),
     );
-    for who in ["recorder", "mass_a", "mass_b"] {
+    g.spawn("recorder", recorder(&scen, run_id, &out, &peer_opts(&hub)));
+    for who in ["mass_a", "mass_b"] {
         g.spawn(who, command(&scen, run_id, who, &out, &peer_opts(&hub)));
     }
     g.spawn("coupling", python_coupling(&scen, run_id, &peer_opts(&hub)));
@@ -129,7 +144,8 @@ fn the_f16_roll_law_in_python_gives_the_rust_fcs_nodes_recording_byte_for_byte()
         "clock",
         command(&scen, run_id, "clock", &out, &hub_opts(&hub)),
     );
-    for who in ["recorder", "rigid", "aero", "engine", "pilot"] {
+    g.spawn("recorder", recorder(&scen, run_id, &out, &peer_opts(&hub)));
+    for who in ["rigid", "aero", "engine", "pilot"] {
         g.spawn(who, command(&scen, run_id, who, &out, &peer_opts(&hub)));
     }
     g.spawn(
