@@ -106,6 +106,12 @@ pub fn from_recording(rec: &mcaptools::Recording) -> Result<Series, StabilityErr
     let meta: BTreeMap<String, String> = rec.metadata.get("asesim").cloned().unwrap_or_default();
     let mut msgs: BTreeMap<String, BTreeMap<u64, Vec<u8>>> = BTreeMap::new();
     for m in &rec.messages {
+        // The derived Foxglove channels (every recording has them by default) are no
+        // signals of the run, and their sparse times (the scene every 0.1 s, the log)
+        // would cut every series to their length.
+        if rec.channels[m.channel].is_foxglove() {
+            continue;
+        }
         // The last message at a time wins: stage 1 of step k comes after stage 4 of
         // step k - 1, which has the same time.
         msgs.entry(rec.channels[m.channel].topic.clone())
