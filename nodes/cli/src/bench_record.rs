@@ -209,21 +209,20 @@ pub fn run(scenario: &Path, steps: u64, min_wall_s: f64) -> Result<()> {
     InProcess::new(&s)?.run(&mut cap)?;
     let msgs = cap.messages;
     let n = msgs.len().max(1) as f64;
-    let reps = (200_000 / msgs.len().max(1)).max(1);
+    let reps = (200_000 / msgs.len().max(1)).max(5);
+    // The fastest pass: the least disturbed by the other work of a shared machine.
     let time = |f: &mut dyn FnMut(&Payload, &mut Vec<u8>) -> usize| -> (f64, f64) {
         let mut buf = Vec::new();
-        let mut bytes = 0;
-        let t = Instant::now();
+        let (mut bytes, mut best) = (0, f64::INFINITY);
         for _ in 0..reps {
             bytes = 0;
+            let t = Instant::now();
             for (_, _, p) in &msgs {
                 bytes += f(p, &mut buf);
             }
+            best = best.min(t.elapsed().as_secs_f64());
         }
-        (
-            t.elapsed().as_secs_f64() / (reps as f64 * n) * 1e9,
-            bytes as f64 / n,
-        )
+        (best / n * 1e9, bytes as f64 / n)
     };
     let json_fresh = time(&mut |p, _| p.to_json().map(|v| v.len()).unwrap_or(0));
     let json_reused = time(&mut |p, b| {
@@ -241,7 +240,7 @@ pub fn run(scenario: &Path, steps: u64, min_wall_s: f64) -> Result<()> {
     });
     println!();
     println!(
-        "{} messages a run ({:.1} a step); encoding cost per message (the mean over every message, {reps} passes):",
+        "{} messages a run ({:.1} a step); encoding cost per message (the mean over every message, fastest of {reps} passes):",
         msgs.len(),
         n / steps.max(1) as f64
     );
@@ -289,7 +288,7 @@ pub fn run(scenario: &Path, steps: u64, min_wall_s: f64) -> Result<()> {
 
 /// Writes every message through an MCAP writer set up as the recorder's (chunks closed
 /// every `recorder::chunk_steps`), encoding each as `enc`, into memory; the fastest
-/// of 3: (ns per message, bytes written).
+/// of 5: (ns per message, bytes written).
 fn mcap_write(
     msgs: &[(usize, u64, Payload)],
     s: &Scenario,
@@ -298,7 +297,7 @@ fn mcap_write(
 ) -> Result<(f64, f64)> {
     let mut best = f64::INFINITY;
     let mut bytes = 0.0;
-    for _ in 0..3 {
+    for _ in 0..5 {
         let mut cur = std::io::Cursor::new(Vec::new());
         let t = Instant::now();
         write_once(msgs, s, enc, level, &mut cur)?;
