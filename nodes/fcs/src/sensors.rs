@@ -97,7 +97,12 @@ pub fn total_over_static(m: f64) -> f64 {
 /// The Mach number whose [`total_over_static`] is `ratio` (>= 1): the subsonic closed
 /// form, or Newton on Rayleigh's formula (monotone above Mach 1) to round-off.
 pub fn mach_of_total_over_static(ratio: f64) -> f64 {
-    if ratio.is_nan() || ratio <= 1.0 {
+    // At or below 1 the air is at rest relative to the probe; a NaN stays NaN (the
+    // step boundary reports it, naming the block's node).
+    if ratio.is_nan() {
+        return f64::NAN;
+    }
+    if ratio <= 1.0 {
         return 0.0;
     }
     let g = GAMMA;
@@ -220,6 +225,7 @@ mod tests {
             let back = mach_of_total_over_static(total_over_static(m));
             assert!((back - m).abs() < 1e-12, "{m}: {back}");
         }
+        assert!(mach_of_total_over_static(f64::NAN).is_nan());
     }
 
     /// Calibrated airspeed: at sea level it is the true airspeed (definition); 100 m/s
