@@ -392,7 +392,8 @@ fn foxglove_channels_added_afterwards_equal_the_recorders() {
     let logs = derived(&b, "/foxglove/log");
     assert_eq!(logs.len(), derived(&a, "/foxglove/log").len());
     assert_eq!(logs.last(), derived(&a, "/foxglove/log").last());
-    assert_eq!(n, 2 * 51 + 6 + logs.len());
+    // Three transforms a step (world -> ned, ned -> body, world -> horizon), 51 steps.
+    assert_eq!(n, 3 * 51 + 6 + logs.len());
     // The raw channels are copied unchanged.
     let cmp = compare::compare(&a, &b, &[]).unwrap();
     assert!(cmp.within(0.0), "{}", cmp.report(0.0));
