@@ -103,6 +103,11 @@ fn scenarios() -> Vec<PathBuf> {
         .unwrap()
         .map(|e| e.unwrap().path())
         .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        // Not a hidden file: a benchmark's temporary copy (`.bench-PID-*.toml`).
+        .filter(|p| {
+            !p.file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with('.'))
+        })
         .collect();
     v.sort();
     assert!(v.len() >= 20, "{v:?}");
