@@ -221,8 +221,13 @@ fn fault(scen: &Path, full: &(Recording, u64), dir: &Path, victim: &str, sig: Si
     let complete: u64 = end["complete_steps"].parse().unwrap();
     assert!(complete > 20, "{tag}: only {complete} steps recorded");
     assert_prefix(&rec, full, complete as usize);
-    // Each channel holds exactly the complete steps (none beyond, none missing).
-    for (topic, m) in &rec.messages {
+    // Each channel of a step holds exactly the complete steps (none beyond, none
+    // missing); the Foxglove channels are not one message per step.
+    for (topic, m) in rec
+        .messages
+        .iter()
+        .filter(|(t, _)| !t.starts_with("/foxglove/"))
+    {
         assert_eq!(m.len() as u64, complete, "{tag}: {topic}");
     }
     if victim != "clock" {

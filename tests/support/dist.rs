@@ -245,9 +245,14 @@ pub fn assert_same_payloads(a: &Recording, b: &Recording) {
 pub fn assert_prefix(partial: &Recording, full: &Recording, complete: usize) {
     assert_eq!(partial.channels, full.channels);
     for (topic, mp) in &partial.messages {
+        if topic == "/foxglove/log" {
+            // Events, not steps: they name the run and say how it ended.
+            continue;
+        }
         let mf = &full.messages[topic];
+        // The Foxglove scene and frames are not one message per step.
         assert!(
-            mp.len() >= complete,
+            mp.len() >= complete || topic.starts_with("/foxglove/"),
             "{topic}: {} messages for {complete} complete steps",
             mp.len()
         );

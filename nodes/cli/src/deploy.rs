@@ -412,8 +412,8 @@ pub fn run(a: &DeployArgs) -> Result<()> {
                             .with_context(|| format!("cannot create {}", dir.display()))?;
                     }
                     c.arg("--out").arg(out);
-                    if !a.no_foxglove {
-                        c.arg("--foxglove");
+                    if a.no_foxglove {
+                        c.arg("--no-foxglove");
                     }
                     c
                 }

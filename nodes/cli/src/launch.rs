@@ -224,8 +224,8 @@ pub fn distributed(l: &Launch) -> Result<Outcome> {
         common(&mut c);
         peer(&mut c);
         c.args(["--out", &l.out.display().to_string()]);
-        if l.foxglove {
-            c.arg("--foxglove");
+        if !l.foxglove {
+            c.arg("--no-foxglove");
         }
         spawn("recorder".into(), c, &l.plan.recorder)?;
         let mut started: Vec<&str> = Vec::new();

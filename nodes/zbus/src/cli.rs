@@ -91,8 +91,12 @@ struct RecorderCli {
     /// The MCAP file to write.
     #[arg(long, value_name = "FILE.mcap")]
     out: PathBuf,
-    /// Also write Foxglove channels (3D scene, transforms, log) beside the raw ones.
+    /// Leave out the Foxglove channels (3D scene, transforms, log) that a recording
+    /// carries beside the raw ones by default (as `asesim run` does).
     #[arg(long)]
+    no_foxglove: bool,
+    /// Accepted for older command lines: the Foxglove channels are the default.
+    #[arg(long, hide = true, conflicts_with = "no_foxglove")]
     foxglove: bool,
     #[command(flatten)]
     run: RunArgs,
@@ -112,7 +116,7 @@ pub fn recorder_main(disciplines: &[Discipline]) -> u8 {
                 git_revision: recorder::BUILD_REVISION.to_owned(),
                 extra: Default::default(),
             };
-            run_recorder(&s, &id, &cli.out, &meta, cli.foxglove, &cli.run.zenoh)
+            run_recorder(&s, &id, &cli.out, &meta, !cli.no_foxglove, &cli.run.zenoh)
                 .with_context(|| format!("recording {}", cli.out.display()))
         })(),
     )

@@ -276,7 +276,8 @@ fn serve(
                         rec.record(ch, env.step, env.stage, &env.payload)?;
                         counts.compute_ns += t.elapsed().as_nanos() as u64;
                         if rec.is_complete() {
-                            return Ok(finish(rec, scenario, counts, t_start));
+                            finish(rec, scenario, counts, t_start);
+                            return Ok(());
                         }
                     }
                 }
@@ -292,7 +293,8 @@ fn serve(
                     record_batch(rec, run, &node, &bytes)?;
                     counts.compute_ns += t.elapsed().as_nanos() as u64;
                     if rec.is_complete() {
-                        return Ok(finish(rec, scenario, counts, t_start));
+                        finish(rec, scenario, counts, t_start);
+                        return Ok(());
                     }
                 }
                 Event::Control(bytes) => match decode_control(run, &bytes)? {
