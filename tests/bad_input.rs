@@ -356,3 +356,67 @@ fn a_non_finite_state_stops_the_run_naming_node_state_and_step() {
     }
     assert_prefix(&a, &b, step as usize);
 }
+
+/// A member's record batch (sealed with the run key) that names an output its node
+/// does not have, or carries another run's message, stops the run naming the node, the
+/// port or the run; the recording is kept (every step completed before it).
+#[test]
+fn a_members_bad_record_batch_stops_the_run_naming_what_is_wrong() {
+    let run_key = msgs::RunKey::from_hex(dist::TEST_KEY).unwrap();
+    for (case, port, inner_run, want) in [
+        (
+            "batch-port",
+            "nope",
+            "batch-port",
+            "record batch of mass_a: no recorded output 'nope' of node 'mass_a'",
+        ),
+        (
+            "batch-run",
+            "state",
+            "another-run",
+            "its message of mass_a/state: message of run 'another-run' on run 'batch-run's key",
+        ),
+    ] {
+        let d = scratch(case);
+        let run_id = case;
+        let hub = format!("tcp/127.0.0.1:{}", free_port());
+        let (mut g, scen) = start_paced_oscillator(&d, run_id, &hub);
+        let full = reference(&scen, run_id, &d.join("ref.mcap"));
+        std::thread::sleep(Duration::from_millis(2000));
+        assert!(g.running("clock"), "{}", g.all_stderr());
+        let session = peer_session(&hub);
+        let mut w = msgs::RecordBatchWriter::new();
+        w.push(
+            port,
+            1_000_000,
+            &encode(&mass_state(inner_run, 1_000_000, 1)),
+        );
+        let k = format!("asesim/{run_id}/rec/mass_a");
+        for i in 0..20u64 {
+            let mut b = Vec::new();
+            w.encode_into(run_id, &mut b);
+            run_key.seal(&k, u64::MAX / 2 + i, &mut b);
+            session.put(&k, b).wait().unwrap();
+            std::thread::sleep(Duration::from_millis(50));
+            if !g.running("clock") {
+                break;
+            }
+        }
+        let st = g.wait_all(Duration::from_secs(20));
+        let _ = session.close().wait();
+        for (n, s) in &st {
+            assert!(!s.success(), "{case}: {n} exited 0");
+        }
+        let err = g.stderr("clock");
+        assert!(
+            err.contains(want) && err.contains("'_recorder'"),
+            "{case}: coordinator said: {err}"
+        );
+        let rec = read_mcap(&d.join("run.mcap"));
+        let end = &rec.metadata["asesim.end"];
+        assert_eq!(end["status"], "aborted", "{case}");
+        let complete: usize = end["complete_steps"].parse().unwrap();
+        assert!(complete > 10, "{case}: {complete}");
+        assert_prefix(&rec, &full, complete);
+    }
+}
