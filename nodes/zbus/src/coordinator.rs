@@ -497,11 +497,29 @@ fn coordinate(
         .stop_on_divergence
         .as_ref()
         .filter(|_| opts.recorder);
-    let lookahead = stop.map_or(0, |d| ((d.window_s / dt).round() as u64).max(200));
+    // Every run: no node may run further than `lookahead` steps past what the recorder
+    // holds (or, without one, past the slowest node), so that a node without inputs (a
+    // pilot, a gust source) cannot compute the whole run ahead into its readers' early
+    // inputs and the recorder's pending steps (`recorder::MAX_PENDING_SLOTS`, which it
+    // refuses beyond). Half of that bound, in steps of the slots it records.
+    let slots_per_step = if scenario.file.record.stages { 4 } else { 1 };
+    let runahead = (recorder::MAX_PENDING_SLOTS / 2 / slots_per_step) as u64;
+    let lookahead = stop.map_or(runahead, |d| {
+        ((d.window_s / dt).round() as u64).clamp(200, runahead)
+    });
+    let with_recorder = opts.recorder;
     let recorded = |seen: &BTreeMap<String, Seen>| -> u64 {
-        seen.get(RECORDER)
-            .and_then(|s| s.status.as_ref())
-            .map_or(0, |st| st.step)
+        if with_recorder {
+            seen.get(RECORDER)
+                .and_then(|s| s.status.as_ref())
+                .map_or(0, |st| st.step)
+        } else {
+            seen.iter()
+                .filter(|(n, _)| !n.starts_with('_'))
+                .map(|(_, s)| s.status.as_ref().map_or(0, |st| st.step))
+                .min()
+                .unwrap_or(0)
+        }
     };
     let granted = |now: Instant, recorded: u64| -> u64 {
         let paced = match opts.realtime {
@@ -511,11 +529,7 @@ fn coordinate(
                 (k as u64).min(last_step)
             }
         };
-        if stop.is_some() {
-            paced.min(recorded.saturating_add(lookahead))
-        } else {
-            paced
-        }
+        paced.min(recorded.saturating_add(lookahead))
     };
     let mut last_grant = granted(Instant::now(), recorded(seen));
     send(Control::Start {
