@@ -61,7 +61,10 @@ fn distributed_equals_in_process(name: &str, t_end_s: f64, nodes: usize) {
 
 #[test]
 fn complete_model_distributed_equals_in_process() {
-    distributed_equals_in_process("f16_complete.toml", 0.4, 7);
+    // 5001 steps, more than the recorder holds pending (recorder::MAX_PENDING_SLOTS):
+    // the pilot node has no inputs and, but for the coordinator's run-ahead bound,
+    // would compute the whole run ahead of the others (a 5 s run aborted so).
+    distributed_equals_in_process("f16_complete.toml", 5.0, 7);
 }
 
 #[test]
