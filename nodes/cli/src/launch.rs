@@ -307,46 +307,6 @@ fn supervise(procs: &mut [Proc], interrupted: &AtomicBool, already_failed: bool)
     }
 }
 
-/// The Foxglove log's start events, as the recorder of a distributed run writes them
-/// (zbus `record.rs`, `log_joins`): every node, in scenario order, before step 0. Here
-/// each module is built and ready in this process. The same words, so that the file is
-/// the same in-process as distributed with the Foxglove channels on (by default):
-/// tests/f16.rs and tests/complete_model.rs compare whole files.
-fn log_joins(rec: &mut Recorder, s: &Scenario) {
-    for n in &s.nodes {
-        rec.log_event(
-            2,
-            format!(
-                "node '{}' joined ({} / {}, {}) and is ready",
-                n.config.name, n.config.discipline, n.config.module, n.discipline.binary
-            ),
-        );
-    }
-}
-
-/// The end events of a complete or diverged run, as zbus `record.rs` `log_leaves`
-/// writes them: each node's last recorded step, in scenario order.
-fn log_leaves(rec: &mut Recorder, s: &Scenario) {
-    let last = rec.complete_steps().saturating_sub(1);
-    let early = rec.diverged().is_some();
-    for n in &s.nodes {
-        rec.log_event(
-            2,
-            if early {
-                format!(
-                    "node '{}' leaves: stopped by the coordinator after step {last}",
-                    n.config.name
-                )
-            } else {
-                format!(
-                    "node '{}' done: its last step ({last}) is recorded",
-                    n.config.name
-                )
-            },
-        );
-    }
-}
-
 /// Runs every module of the scenario in this process over the in-process bus and
 /// writes the same recording as a distributed run.
 pub fn in_process(l: &Launch) -> Result<Outcome> {
@@ -360,7 +320,7 @@ pub fn in_process(l: &Launch) -> Result<Outcome> {
     let t0 = Instant::now();
     let fox = recorder::foxglove::FoxgloveOptions::default();
     let mut rec = Recorder::create_with_foxglove(&l.out, &s, &meta, l.foxglove.then_some(&fox))?;
-    log_joins(&mut rec, &s);
+    rec.log_joins(&s);
     let progress = zbus::progress::RunProgress::new(s.last_step, s.run().dt_s);
     // SIGINT or SIGTERM ends the run between two batches of steps, and the file is
     // finalized with what was completed, as a distributed run's recorder does.
@@ -398,7 +358,7 @@ pub fn in_process(l: &Launch) -> Result<Outcome> {
         Err(e) => Ending::Aborted(e.clone()),
     };
     if r.is_ok() {
-        log_leaves(&mut rec, &s);
+        rec.log_leaves(&s);
     }
     rec.finish(ending)?;
     let wall = t0.elapsed();

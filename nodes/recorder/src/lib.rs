@@ -553,6 +553,42 @@ impl Recorder {
         }
     }
 
+    /// The log's start events: every node of `scenario` joined, in scenario order (a
+    /// distributed recorder logs them before it says it is ready, an in-process run before
+    /// its first step: both at step 0, in the same words, so that the files agree).
+    pub fn log_joins(&mut self, scenario: &Scenario) {
+        for n in &scenario.nodes {
+            self.log_event(
+                2,
+                format!(
+                    "node '{}' joined ({} / {}, {}) and is ready",
+                    n.config.name, n.config.discipline, n.config.module, n.discipline.binary
+                ),
+            );
+        }
+    }
+
+    /// The log's end events of a complete (or diverged) recording: each node's last
+    /// recorded step, in scenario order.
+    pub fn log_leaves(&mut self, scenario: &Scenario) {
+        let last = self.complete_steps().saturating_sub(1);
+        let early = self.diverged().is_some();
+        for n in &scenario.nodes {
+            let text = if early {
+                format!(
+                    "node '{}' leaves: stopped by the coordinator after step {last}",
+                    n.config.name
+                )
+            } else {
+                format!(
+                    "node '{}' done: its last step ({last}) is recorded",
+                    n.config.name
+                )
+            };
+            self.log_event(2, text);
+        }
+    }
+
     /// The channel index of output `port` of `node`, if it is recorded.
     pub fn channel(&self, node: &str, port: &str) -> Option<usize> {
         self.by_topic

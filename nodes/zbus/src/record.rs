@@ -144,50 +144,12 @@ fn wait_for_end(ep: &mut Endpoint) {
     }
 }
 
-/// The log events of the run's start: every node joined (the recorder heard each
-/// one's hello before it could be ready, and the coordinator starts only when all are
-/// ready), in scenario order, so the same on every run.
-fn log_joins(rec: &mut Recorder, scenario: &Scenario) {
-    for n in &scenario.nodes {
-        rec.log_event(
-            2,
-            format!(
-                "node '{}' joined ({} / {}, {}) and is ready",
-                n.config.name, n.config.discipline, n.config.module, n.discipline.binary
-            ),
-        );
-    }
-}
-
-/// The log events of a complete (or diverged) recording: each node's last recorded
-/// step, in scenario order.
-fn log_leaves(rec: &mut Recorder, scenario: &Scenario) {
-    let last = rec.complete_steps().saturating_sub(1);
-    let early = rec.diverged().is_some();
-    for n in &scenario.nodes {
-        rec.log_event(
-            2,
-            if early {
-                format!(
-                    "node '{}' leaves: stopped by the coordinator after step {last}",
-                    n.config.name
-                )
-            } else {
-                format!(
-                    "node '{}' done: its last step ({last}) is recorded",
-                    n.config.name
-                )
-            },
-        );
-    }
-}
-
 /// The recording is complete: the run's figures and the leave events.
 fn finish(rec: &mut Recorder, scenario: &Scenario, counts: &mut HopFigures, t0: Option<Instant>) {
     if let Some(t0) = t0 {
         counts.running_ns = t0.elapsed().as_nanos() as u64;
     }
-    log_leaves(rec, scenario);
+    rec.log_leaves(scenario);
 }
 
 /// Records every item of `node`'s record batch (envelope bytes `bytes`), each checked
@@ -245,7 +207,7 @@ fn serve(
                 // Logged now, before the coordinator can hear that we are ready: no
                 // step can have been computed yet, so the events go out with step 0
                 // on every run (at Start, some of step 0 may already be recorded).
-                log_joins(rec, scenario);
+                rec.log_joins(scenario);
                 ep.set_status(|s| s.phase = NodePhase::Ready);
                 ep.publish_status_now()?;
             }
