@@ -23,7 +23,8 @@
 //! # The node protocol, for a node written in another language
 //!
 //! A node is any process that does the following over zenoh (peer or client mode);
-//! `tests/py/coupling_node.py` is a complete one in Python. Keys come from
+//! the Python node kit (`python/asesim_node`, tested byte for byte against the Rust
+//! nodes) is a complete one, and `tests/py/coupling_node.py` the smallest. Keys come from
 //! `msgs::key` (table in the msgs `topics` docs); every message is an envelope in the
 //! layout of the msgs crate docs (schema version 1), with `run_id` the run's id,
 //! sealed with the run key (msgs `auth` docs: a sequence number and an HMAC-SHA256
