@@ -315,12 +315,33 @@ fn display(p: &Path) -> String {
     p.display().to_string()
 }
 
+/// `asesim info FILE | head`: Rust ignores SIGPIPE, so printing to a pipe whose reader
+/// has gone makes `println!` panic. End quietly instead, with the status a shell gives a
+/// tool killed by SIGPIPE (128 + 13), as `cat` or `grep` would; any other panic is
+/// reported as before. (SIGPIPE itself stays ignored: zenoh relies on EPIPE.)
+fn quiet_broken_pipe() {
+    let report = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let p = info.payload();
+        let text = p
+            .downcast_ref::<String>()
+            .map(String::as_str)
+            .or_else(|| p.downcast_ref::<&str>().copied())
+            .unwrap_or("");
+        if text.starts_with("failed printing to stdout") && text.contains("Broken pipe") {
+            std::process::exit(141);
+        }
+        report(info);
+    }));
+}
+
 fn main() -> ExitCode {
     // Before any thread: this process (a coordinator in `bench`, a router) keeps
     // zenoh's own threads; the node processes it starts set their one-thread runtime
     // themselves (zbus::configure_runtime), and so do the bench's pong and placement
     // children, whose ping plays a node. (A process that forwards must not run zenoh on one thread: see
     // zbus::configure_runtime.)
+    quiet_broken_pipe();
     let cli = Cli::parse();
     match &cli.command {
         Cmd::Bench(b) if b.plays_a_node() => zbus::configure_runtime(),
