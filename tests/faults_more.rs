@@ -20,7 +20,7 @@ mod dist;
 use asesim_tests::{read_mcap, scratch};
 use dist::{
     assert_prefix, assert_same_payloads, command, free_port, hub_opts, oscillator_variant,
-    peer_opts, reference, step_named, Group,
+    peer_opts, reference, step_named, Group, RECORD_BATCH_STEPS,
 };
 use nix::sys::signal::{kill, Signal};
 use std::path::Path;
@@ -144,11 +144,12 @@ fn kill_mid_run(victim: &str) {
         );
         // The coordinator names the step the run stopped at (the earliest final
         // position of the nodes that stopped on its abort): every step before it was
-        // completed by every node and is in the file, and no step after the next.
+        // completed by every node and is in the file (but the killed node's unsent
+        // record batch, at most RECORD_BATCH_STEPS steps), and no step after the next.
         let (step, _) = step_named(&clock_err)
             .unwrap_or_else(|| panic!("no step in the coordinator's error: {clock_err}"));
         assert!(
-            step <= complete && complete <= step + 1,
+            step.saturating_sub(RECORD_BATCH_STEPS) <= complete && complete <= step + 1,
             "the run stopped at step {step} but {complete} steps are recorded"
         );
     }
