@@ -488,69 +488,22 @@ impl Endpoint {
         self.recorded.remove(node);
     }
 
-    /// Subscribes to every node's record batches, through the event channel.
-    fn subscribe_records(&mut self) -> Result<()> {
-        let tx = self.tx.clone();
-        let wire = Arc::clone(&self.wire);
-        let prefix = format!("asesim/{}/rec/", self.run_id);
-        let k = key(&self.run_id, Topic::AllRecords);
-        let sub = self
-            .session
-            .declare_subscriber(&k)
-            .callback(move |s| {
-                let ke = s.key_expr().as_str();
-                let bytes = s.payload().to_bytes();
-                let Some(env) = wire.open(ke, &bytes) else {
-                    return;
-                };
-                if let Some(node) = ke.strip_prefix(&prefix) {
-                    let _ = tx.send(Event::Records {
-                        node: node.to_owned(),
-                        bytes: env.to_vec(),
-                    });
-                }
-            })
-            .wait()
-            .map_err(|e| self.zerr(&format!("subscribe to {k}"), e))?;
-        self.keep.push(Box::new(sub));
-        Ok(())
-    }
-
-    fn subscribe_data(&mut self, k: &str) -> Result<Box<dyn std::any::Any + Send>> {
-        let tx = self.tx.clone();
-        let run = self.run_id.clone();
+    /// Declares a subscriber on `k` whose samples are verified (the run key's seal,
+    /// the replay check) before `on` gets each envelope with its sample; what fails is
+    /// dropped (counted and logged by [`Wire::open`]). Every data subscriber is one.
+    fn sealed_subscriber(
+        &self,
+        k: &str,
+        on: impl Fn(&[u8], &zenoh::sample::Sample) + Send + Sync + 'static,
+    ) -> Result<Box<dyn std::any::Any + Send>> {
         let wire = Arc::clone(&self.wire);
         let sub = self
             .session
-            .declare_subscriber(k)
+            .declare_subscriber(k.to_owned())
             .callback(move |s| {
-                let ke = s.key_expr().as_str();
                 let bytes = s.payload().to_bytes();
-                let Some(env) = wire.open(ke, &bytes) else {
-                    return;
-                };
-                if let Some((node, port)) = data_key(&run, ke) {
-                    let ev = if port == HELLO_PORT {
-                        // A hello that says its sender batches what it records; any
-                        // other hello (a Status, from a node that does not) is only heard.
-                        if let Ok(Stamped {
-                            payload: Payload::Join(j),
-                            ..
-                        }) = msgs::decode_stamped(env, &run)
-                        {
-                            if j.record_batches && j.node == node {
-                                let _ = tx.send(Event::Batching(node.clone()));
-                            }
-                        }
-                        Event::Hello(node)
-                    } else {
-                        Event::Data {
-                            node,
-                            port,
-                            bytes: env.to_vec(),
-                        }
-                    };
-                    let _ = tx.send(ev);
+                if let Some(env) = wire.open(s.key_expr().as_str(), &bytes) {
+                    on(env, &s);
                 }
             })
             .wait()
@@ -558,26 +511,63 @@ impl Endpoint {
         Ok(Box::new(sub))
     }
 
+    /// Subscribes to every node's record batches, through the event channel.
+    fn subscribe_records(&mut self) -> Result<()> {
+        let tx = self.tx.clone();
+        let prefix = format!("asesim/{}/rec/", self.run_id);
+        let sub =
+            self.sealed_subscriber(&key(&self.run_id, Topic::AllRecords), move |env, s| {
+                if let Some(node) = s.key_expr().as_str().strip_prefix(&prefix) {
+                    let _ = tx.send(Event::Records {
+                        node: node.to_owned(),
+                        bytes: env.to_vec(),
+                    });
+                }
+            })?;
+        self.keep.push(sub);
+        Ok(())
+    }
+
+    fn subscribe_data(&mut self, k: &str) -> Result<Box<dyn std::any::Any + Send>> {
+        let tx = self.tx.clone();
+        let run = self.run_id.clone();
+        self.sealed_subscriber(k, move |env, s| {
+            let Some((node, port)) = data_key(&run, s.key_expr().as_str()) else {
+                return;
+            };
+            let ev = if port == HELLO_PORT {
+                // A hello that says its sender batches what it records; any other
+                // hello (a Status, from a node that does not) is only heard.
+                if let Ok(Stamped {
+                    payload: Payload::Join(j),
+                    ..
+                }) = msgs::decode_stamped(env, &run)
+                {
+                    if j.record_batches && j.node == node {
+                        let _ = tx.send(Event::Batching(node.clone()));
+                    }
+                }
+                Event::Hello(node)
+            } else {
+                Event::Data {
+                    node,
+                    port,
+                    bytes: env.to_vec(),
+                }
+            };
+            let _ = tx.send(ev);
+        })
+    }
+
     /// Subscribes to the hellos of `node`.
     pub fn subscribe_hello(&mut self, node: &str) -> Result<()> {
         let tx = self.tx.clone();
         let name = node.to_owned();
-        let k = key(&self.run_id, Topic::Hello { node });
-        let wire = Arc::clone(&self.wire);
-        let sub = self
-            .session
-            .declare_subscriber(&k)
-            .callback(move |s| {
-                if wire
-                    .open(s.key_expr().as_str(), &s.payload().to_bytes())
-                    .is_some()
-                {
-                    let _ = tx.send(Event::Hello(name.clone()));
-                }
-            })
-            .wait()
-            .map_err(|e| self.zerr(&format!("subscribe to {k}"), e))?;
-        self.keep.push(Box::new(sub));
+        let sub =
+            self.sealed_subscriber(&key(&self.run_id, Topic::Hello { node }), move |_, _| {
+                let _ = tx.send(Event::Hello(name.clone()));
+            })?;
+        self.keep.push(sub);
         Ok(())
     }
 
@@ -589,58 +579,28 @@ impl Endpoint {
         k: &str,
         callback: impl Fn(&[u8], &zenoh::sample::Sample) + Send + Sync + 'static,
     ) -> Result<()> {
-        let wire = Arc::clone(&self.wire);
-        let sub = self
-            .session
-            .declare_subscriber(k.to_owned())
-            .callback(move |s| {
-                let bytes = s.payload().to_bytes();
-                if let Some(env) = wire.open(s.key_expr().as_str(), &bytes) {
-                    callback(env, &s);
-                }
-            })
-            .wait()
-            .map_err(|e| self.zerr(&format!("subscribe to {k}"), e))?;
-        self.keep.push(Box::new(sub));
+        let sub = self.sealed_subscriber(k, callback)?;
+        self.keep.push(sub);
         Ok(())
     }
+
     /// Subscribes to the coordinator's commands.
     pub fn subscribe_control(&mut self) -> Result<()> {
         let tx = self.tx.clone();
-        let k = key(&self.run_id, Topic::Control);
-        let wire = Arc::clone(&self.wire);
-        let sub = self
-            .session
-            .declare_subscriber(&k)
-            .callback(move |s| {
-                let bytes = s.payload().to_bytes();
-                if let Some(env) = wire.open(s.key_expr().as_str(), &bytes) {
-                    let _ = tx.send(Event::Control(env.to_vec()));
-                }
-            })
-            .wait()
-            .map_err(|e| self.zerr(&format!("subscribe to {k}"), e))?;
-        self.keep.push(Box::new(sub));
+        let sub = self.sealed_subscriber(&key(&self.run_id, Topic::Control), move |env, _| {
+            let _ = tx.send(Event::Control(env.to_vec()));
+        })?;
+        self.keep.push(sub);
         Ok(())
     }
 
     /// Subscribes to every participant's heartbeat (the coordinator).
     pub fn subscribe_status(&mut self) -> Result<()> {
         let tx = self.tx.clone();
-        let k = key(&self.run_id, Topic::AllStatus);
-        let wire = Arc::clone(&self.wire);
-        let sub = self
-            .session
-            .declare_subscriber(&k)
-            .callback(move |s| {
-                let bytes = s.payload().to_bytes();
-                if let Some(env) = wire.open(s.key_expr().as_str(), &bytes) {
-                    let _ = tx.send(Event::Status(env.to_vec()));
-                }
-            })
-            .wait()
-            .map_err(|e| self.zerr(&format!("subscribe to {k}"), e))?;
-        self.keep.push(Box::new(sub));
+        let sub = self.sealed_subscriber(&key(&self.run_id, Topic::AllStatus), move |env, _| {
+            let _ = tx.send(Event::Status(env.to_vec()));
+        })?;
+        self.keep.push(sub);
         Ok(())
     }
 
