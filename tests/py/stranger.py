@@ -13,7 +13,7 @@ import time
 
 import zenoh
 
-import asesim_wire as w
+from asesim_node import wire as w  # the Python node kit (pip install ./python)
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--connect", required=True)
@@ -26,8 +26,9 @@ conf.insert_json5("mode", '"client"')
 conf.insert_json5("connect/endpoints", json.dumps([a.connect]))
 conf.insert_json5("scouting/multicast/enabled", "false")
 s = zenoh.open(conf)
-k = w.key(a.run, "data", "mass_a", "state", 1)
-msg = w.envelope(a.run, 1_000_000, 1, w.MASS_STATE, w.mass_state(9.0, 9.0), version=w.SCHEMA_VERSION + 1)
+k = w.data_key(a.run, "mass_a", "state", 1)
+state = {"position_m": 9.0, "velocity_m_s": 9.0}
+msg = w.envelope(a.run, 1_000_000, 1, "MassState", state, version=w.SCHEMA_VERSION + 1)
 for _ in range(a.count):
     s.put(k, msg)
     time.sleep(a.period_s)

@@ -24,7 +24,7 @@
 //!
 //! A node is any process that does the following over zenoh (peer or client mode);
 //! the Python node kit (`python/asesim_node`, tested byte for byte against the Rust
-//! nodes) is a complete one, and `tests/py/coupling_node.py` the smallest. Keys come from
+//! nodes; `python/examples/coupling.py` the smallest node on it) is a complete one. Keys come from
 //! `msgs::key` (table in the msgs `topics` docs); every message is an envelope in the
 //! layout of the msgs crate docs (schema version 1), with `run_id` the run's id,
 //! sealed with the run key (msgs `auth` docs: a sequence number and an HMAC-SHA256
