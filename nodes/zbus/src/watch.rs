@@ -271,22 +271,20 @@ mod tests {
         }
     }
 
+    /// A heard participant that is not done, with its wait state.
+    fn running<'a>(name: &'a str, wait: &'a WaitState) -> Heard<'a> {
+        Heard {
+            name,
+            wait: Some(wait),
+            done: false,
+        }
+    }
+
     #[test]
     fn a_computing_node_is_blamed_first() {
         let a = ws("mass_a", 7, 2, 1_600_000_000, &[]);
         let c = ws("coupling", 7, 3, 0, &["mass_a/state"]);
-        let h = [
-            Heard {
-                name: "mass_a",
-                wait: Some(&a),
-                done: false,
-            },
-            Heard {
-                name: "coupling",
-                wait: Some(&c),
-                done: false,
-            },
-        ];
+        let h = [running("mass_a", &a), running("coupling", &c)];
         let d = diagnose_stall(&h, 1.5);
         assert!(
             d.starts_with("node 'mass_a' hung computing step 7 stage 2"),
@@ -299,18 +297,7 @@ mod tests {
         // coupling moved on to stage 3: its stage-2 force was sent, mass_a never got it.
         let a = ws("mass_a", 7, 2, 0, &["coupling/force_on_a"]);
         let c = ws("coupling", 7, 3, 0, &["mass_a/state"]);
-        let h = [
-            Heard {
-                name: "mass_a",
-                wait: Some(&a),
-                done: false,
-            },
-            Heard {
-                name: "coupling",
-                wait: Some(&c),
-                done: false,
-            },
-        ];
+        let h = [running("mass_a", &a), running("coupling", &c)];
         let d = diagnose_stall(&h, 1.5);
         assert!(
             d.contains("'mass_a' waits at step 7 stage 2 for input coupling/force_on_a, which 'coupling' has sent"),
@@ -324,18 +311,7 @@ mod tests {
         // waits for its state of stage 2: mass_a had its force of stage 1.
         let a = ws("mass_a", 127, 4, 0, &["coupling/force_on_a"]);
         let c = ws("coupling", 300, 2, 0, &["mass_a/state"]);
-        let h = [
-            Heard {
-                name: "mass_a",
-                wait: Some(&a),
-                done: false,
-            },
-            Heard {
-                name: "coupling",
-                wait: Some(&c),
-                done: false,
-            },
-        ];
+        let h = [running("mass_a", &a), running("coupling", &c)];
         let inputs = [("coupling".to_owned(), "force_on_a".to_owned())];
         let outputs = [("state".to_owned(), vec![])];
         let d = diagnose_silence("mass_a", &inputs, &outputs, &h);
@@ -354,33 +330,13 @@ mod tests {
         let c2 = ws("coupling", 300, 2, 0, &[]);
         let b2 = ws("mass_b", 300, 2, 0, &["coupling/force_on_b"]);
         let h2 = [
-            Heard {
-                name: "mass_a",
-                wait: Some(&a2),
-                done: false,
-            },
-            Heard {
-                name: "mass_b",
-                wait: Some(&b2),
-                done: false,
-            },
-            Heard {
-                name: "coupling",
-                wait: Some(&c2),
-                done: false,
-            },
+            running("mass_a", &a2),
+            running("mass_b", &b2),
+            running("coupling", &c2),
         ];
         let mut b2s = b2.clone();
         b2s.sent = vec!["state".into()];
-        let h3 = [
-            h2[0].clone(),
-            Heard {
-                name: "mass_b",
-                wait: Some(&b2s),
-                done: false,
-            },
-            h2[2].clone(),
-        ];
+        let h3 = [h2[0].clone(), running("mass_b", &b2s), h2[2].clone()];
         let inputs = [
             ("mass_a".to_owned(), "state".to_owned()),
             ("mass_b".to_owned(), "state".to_owned()),
