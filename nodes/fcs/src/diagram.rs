@@ -9,6 +9,7 @@ use crate::sampled::Delay;
 use lockstep::{Ctx, InputSpec, Inputs, Module, ModuleError, OutputSpec};
 use msgs::{ControlInputs, FcsSignals, NamedControls, Payload, PayloadKind, PilotCommands};
 use nalgebra::{Complex, DMatrix};
+use std::cell::RefCell;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
@@ -108,7 +109,6 @@ pub struct FcsModule {
     /// Whether `z` ends with a copy of `x` at the start of the step (needed when
     /// discrete blocks sample signals that depend on continuous states).
     copy_x: bool,
-    max_inputs: usize,
     /// The sampled parts.
     groups: Vec<Group>,
     /// Per block: whether its output depends on its inputs at the same stage (a block
@@ -119,6 +119,73 @@ pub struct FcsModule {
     /// Per block of a sampled part with continuous states: its zero-order-hold
     /// equivalent (Ad, Bd) at the part's period.
     disc: Vec<Option<(DMatrix<f64>, DMatrix<f64>)>>,
+    /// Buffers reused from one evaluation to the next, and the signals of the last
+    /// evaluations (see [`Memo`]).
+    work: RefCell<Work>,
+    /// Every input port, in order (what a whole evaluation reads).
+    all_ports: Vec<usize>,
+}
+
+/// The buffers of one module's evaluations (a module is evaluated by one thread at a
+/// time: modules are `Send`, not `Sync`), so that a step allocates nothing.
+#[derive(Debug, Clone, Default)]
+struct Work {
+    sig: Vec<f64>,
+    sig1: Vec<f64>,
+    /// Input values read to compare them with a memo's.
+    read: Vec<f64>,
+    scratch: Vec<f64>,
+    xk: Vec<f64>,
+    fresh: Vec<f64>,
+    found: Vec<bool>,
+    /// One per RK4 stage (by `ctx.stage`): the step-boundary update at `t_k` finds the
+    /// signals of stage 1 still there.
+    memo: [Memo; 4],
+}
+
+/// The signals computed at one evaluation point: the context, the states (`x`, `z`)
+/// and the input ports read so far, with the blocks evaluated so far. An output, the
+/// next output and the derivatives of the same stage (and the step-boundary update at
+/// its stage-1 point) each need a part of the diagram at the same point: each block is
+/// evaluated once there, the later calls evaluate only the blocks the earlier ones did
+/// not. A block's value depends only on the point and on the inputs the call that
+/// evaluated it read (its feedthrough), so the signals are those of evaluating every
+/// call afresh, bit for bit. Any difference of the point (bits of `x`, `z`, the time)
+/// or of an input read before starts the memo afresh. Used only by diagrams without
+/// sampled parts (whose stage-1 pass has its own path).
+#[derive(Debug, Clone, Default)]
+struct Memo {
+    valid: bool,
+    /// Step, stage and the bits of `t_s` and `dt_s`.
+    key: [u64; 4],
+    x: Vec<f64>,
+    z: Vec<f64>,
+    sig: Vec<f64>,
+    /// Per block: evaluated at this point.
+    done: Vec<bool>,
+    /// Per input port: read into `sig`.
+    read: Vec<bool>,
+}
+
+impl Memo {
+    /// Empty, at a new point.
+    fn reset(&mut self, key: [u64; 4], x: &[f64], z: &[f64], nb: usize, np: usize, n: usize) {
+        self.key = key;
+        self.x.clear();
+        self.x.extend_from_slice(x);
+        self.z.clear();
+        self.z.extend_from_slice(z);
+        self.sig.clear();
+        self.sig.resize(n, 0.0);
+        self.done.clear();
+        self.done.resize(nb, false);
+        self.read.clear();
+        self.read.resize(np, false);
+    }
+}
+
+fn same_bits(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(p, q)| p.to_bits() == q.to_bits())
 }
 
 /// A sampled part of the diagram (`[[sampled]]`).
@@ -421,8 +488,8 @@ impl FcsModule {
         }
         let n_x = x_off;
         let n_zb = z_off;
+        let in_ports_len = in_ports.len();
         let has_discrete = blocks.iter().any(|b| b.kind.n_discrete() > 0);
-        let max_inputs = blocks.iter().map(|b| b.inputs.len()).max().unwrap_or(0);
         let mut m = Self {
             file: file.clone(),
             blocks,
@@ -435,11 +502,12 @@ impl FcsModule {
             n_x,
             n_zb,
             copy_x: (has_discrete || !groups.is_empty()) && n_x > 0,
-            max_inputs,
             groups,
             ft,
             sample_order,
             disc,
+            work: RefCell::new(Work::default()),
+            all_ports: (0..in_ports_len).collect(),
         };
         let mut seen = BTreeSet::new();
         for (i, o) in flat.outputs.iter().enumerate() {
@@ -694,11 +762,187 @@ impl FcsModule {
         ports: &[usize],
         u: &Inputs<'_>,
         sig: &mut [f64],
+        found: &mut Vec<bool>,
     ) -> Result<(), ModuleError> {
         for &p in ports {
             let port = &self.in_ports[p];
             let payload = u.get(p)?;
-            read_fields(port, payload, sig)?;
+            read_fields(port, payload, sig, found)?;
+        }
+        Ok(())
+    }
+
+    /// Runs `f` with the module's buffers (or fresh ones, should they be in use).
+    fn with_work<R>(&self, f: impl FnOnce(&mut Work) -> R) -> R {
+        match self.work.try_borrow_mut() {
+            Ok(mut w) => f(&mut w),
+            Err(_) => f(&mut Work::default()),
+        }
+    }
+
+    /// [`FcsModule::signals`] into `w`: with no sampled part, through the memo of the
+    /// stage (see [`Memo`]); the signals are then [`FcsModule::signals_of`] `w`.
+    #[allow(clippy::too_many_arguments)]
+    fn signals_in(
+        &self,
+        w: &mut Work,
+        blocks: &[usize],
+        reads: &[usize],
+        ctx: &Ctx,
+        x: &[f64],
+        z: &[f64],
+        u: &Inputs<'_>,
+    ) -> Result<(), ModuleError> {
+        let n = self.blocks.len() + self.n_in;
+        if !self.groups.is_empty() {
+            w.sig.clear();
+            w.sig.resize(n, 0.0);
+            return self.signals(
+                blocks,
+                reads,
+                ctx,
+                x,
+                z,
+                u,
+                &mut w.sig,
+                &mut w.sig1,
+                &mut w.scratch,
+                &mut w.found,
+            );
+        }
+        let Work {
+            memo,
+            read,
+            scratch,
+            found,
+            ..
+        } = w;
+        let m = &mut memo[usize::from(ctx.stage.clamp(1, 4) - 1)];
+        let key = [
+            ctx.step,
+            u64::from(ctx.stage),
+            ctx.t_s.to_bits(),
+            ctx.dt_s.to_bits(),
+        ];
+        let (nb, np) = (self.blocks.len(), self.in_ports.len());
+        if !(m.valid && m.key == key && same_bits(&m.x, x) && same_bits(&m.z, z)) {
+            m.reset(key, x, z, nb, np, n);
+        }
+        // Valid again only once this call is through.
+        m.valid = false;
+        if read.len() != n {
+            read.resize(n, 0.0);
+        }
+        for &p in reads {
+            if !m.read[p] {
+                continue;
+            }
+            let port = &self.in_ports[p];
+            read_fields(port, u.get(p)?, read, found)?;
+            if port
+                .fields
+                .iter()
+                .any(|&(_, s)| read[s].to_bits() != m.sig[s].to_bits())
+            {
+                // Another input at the same point: everything afresh.
+                m.reset(key, x, z, nb, np, n);
+                break;
+            }
+        }
+        for &p in reads {
+            if !m.read[p] {
+                read_fields(&self.in_ports[p], u.get(p)?, &mut m.sig, found)?;
+                m.read[p] = true;
+            }
+        }
+        for &b in blocks {
+            if m.done[b] {
+                continue;
+            }
+            // As `eval` does for a block of no sampled part.
+            let bl = &self.blocks[b];
+            scratch.clear();
+            scratch.extend(bl.inputs.iter().map(|&s| m.sig[s]));
+            let nx = bl.kind.n_states();
+            let nz = bl.kind.n_discrete();
+            m.sig[b] = bl.kind.output(
+                ctx,
+                &x[bl.x_off..bl.x_off + nx],
+                &z[bl.z_off..bl.z_off + nz],
+                scratch,
+            );
+            m.done[b] = true;
+        }
+        m.valid = true;
+        Ok(())
+    }
+
+    /// The signals [`FcsModule::signals_in`] computed at `ctx`.
+    fn signals_of<'w>(&self, w: &'w Work, ctx: &Ctx) -> &'w [f64] {
+        if self.groups.is_empty() {
+            &w.memo[usize::from(ctx.stage.clamp(1, 4) - 1)].sig
+        } else {
+            &w.sig
+        }
+    }
+
+    /// Output port `p` from the signals `sig`, into `out` (its vectors reused when it
+    /// holds a value of the same kind).
+    fn write_output(&self, p: &OutPort, sig: &[f64], out: &mut Payload) -> Result<(), ModuleError> {
+        match &p.fields {
+            OutFields::Control(s) => {
+                *out = ControlInputs {
+                    elevator_rad: sig[s[0]],
+                    aileron_rad: sig[s[1]],
+                    rudder_rad: sig[s[2]],
+                    throttle: sig[s[3]],
+                }
+                .into()
+            }
+            OutFields::Pilot(s) => {
+                *out = PilotCommands {
+                    nz_cmd_g: sig[s[0]],
+                    roll_rate_cmd_rad_s: sig[s[1]],
+                    pedal_rad: sig[s[2]],
+                    throttle: sig[s[3]],
+                }
+                .into()
+            }
+            OutFields::Signals { names, slots } => match out {
+                Payload::FcsSignals(v) => {
+                    if v.names != *names {
+                        v.names.clone_from(names);
+                    }
+                    v.values.clear();
+                    v.values.extend(slots.iter().map(|&s| sig[s]));
+                }
+                _ => {
+                    *out = FcsSignals {
+                        names: names.clone(),
+                        values: slots.iter().map(|&s| sig[s]).collect(),
+                    }
+                    .into()
+                }
+            },
+            OutFields::Named { names, slots } => match out {
+                Payload::NamedControls(v) => {
+                    if v.names != *names {
+                        v.names.clone_from(names);
+                    }
+                    v.values.clear();
+                    v.values.extend(slots.iter().map(|&s| sig[s]));
+                }
+                _ => {
+                    *out = NamedControls {
+                        names: names.clone(),
+                        values: slots.iter().map(|&s| sig[s]).collect(),
+                    }
+                    .into()
+                }
+            },
+            OutFields::Generic(f) => {
+                *out = generic_payload(p.kind, f, sig).map_err(ModuleError::new)?
+            }
         }
         Ok(())
     }
@@ -839,8 +1083,10 @@ impl FcsModule {
         z: &[f64],
         u: &Inputs<'_>,
         sig: &mut [f64],
+        sig1: &mut Vec<f64>,
+        scratch: &mut Vec<f64>,
+        found: &mut Vec<bool>,
     ) -> Result<(), ModuleError> {
-        let mut scratch = Vec::with_capacity(self.max_inputs);
         let mut need1 = false;
         if ctx.stage > 1 {
             for g in 0..self.groups.len() {
@@ -865,14 +1111,15 @@ impl FcsModule {
             } else {
                 x
             };
-            let mut sig1 = vec![0.0; sig.len()];
-            self.read_inputs(reads, &u1, &mut sig1)?;
-            self.eval(blocks, &ctx1, xk, z, &mut sig1, &mut scratch, Pass::Sample)?;
-            self.read_inputs(reads, u, sig)?;
-            self.eval(blocks, ctx, x, z, sig, &mut scratch, Pass::From(&sig1))
+            sig1.clear();
+            sig1.resize(sig.len(), 0.0);
+            self.read_inputs(reads, &u1, sig1, found)?;
+            self.eval(blocks, &ctx1, xk, z, sig1, scratch, Pass::Sample)?;
+            self.read_inputs(reads, u, sig, found)?;
+            self.eval(blocks, ctx, x, z, sig, scratch, Pass::From(sig1))
         } else {
-            self.read_inputs(reads, u, sig)?;
-            self.eval(blocks, ctx, x, z, sig, &mut scratch, Pass::Sample)
+            self.read_inputs(reads, u, sig, found)?;
+            self.eval(blocks, ctx, x, z, sig, scratch, Pass::Sample)
         }
     }
 
@@ -885,10 +1132,10 @@ impl FcsModule {
         z: &[f64],
         u: &Inputs<'_>,
     ) -> Result<Vec<f64>, ModuleError> {
-        let mut sig = vec![0.0; self.blocks.len() + self.n_in];
-        let all: Vec<usize> = (0..self.in_ports.len()).collect();
-        self.signals(&self.order, &all, ctx, x, z, u, &mut sig)?;
-        Ok(sig)
+        self.with_work(|w| {
+            self.signals_in(w, &self.order, &self.all_ports, ctx, x, z, u)?;
+            Ok(self.signals_of(w, ctx).to_vec())
+        })
     }
 
     /// The linear state-space from signal `from` to signal `to`, with every block on
@@ -1174,6 +1421,79 @@ impl FcsModule {
             .collect()
     }
 
+    /// Steps (1) and (2) of [`Module::end_step`]: the discrete states' and memories'
+    /// update at the step boundary, from the diagram at `t_k` (the signals of stage 1,
+    /// evaluated again or found in the memo).
+    fn update_discrete(
+        &self,
+        w: &mut Work,
+        ctx: &Ctx,
+        z: &mut [f64],
+        u: &Inputs<'_>,
+    ) -> Result<(), ModuleError> {
+        let mut xk = std::mem::take(&mut w.xk);
+        xk.clear();
+        if self.copy_x {
+            xk.extend_from_slice(&z[self.n_zb..self.n_zb + self.n_x]);
+        }
+        let r = self.signals_in(w, &self.order, &self.all_ports, ctx, &xk, z, u);
+        w.xk = xk;
+        r?;
+        let Work {
+            memo,
+            sig,
+            scratch,
+            fresh,
+            ..
+        } = w;
+        let sig: &[f64] = if self.groups.is_empty() {
+            &memo[usize::from(ctx.stage.clamp(1, 4) - 1)].sig
+        } else {
+            sig
+        };
+        for (bi, b) in self.blocks.iter().enumerate() {
+            let nz = b.kind.n_discrete();
+            if nz == 0 || b.sampled.is_some() {
+                continue;
+            }
+            let hit = self.sample_hit(b, ctx)?;
+            scratch.clear();
+            scratch.extend(b.inputs.iter().map(|&s| sig[s]));
+            b.kind
+                .update(&mut z[b.z_off..b.z_off + nz], scratch, sig[bi], hit);
+        }
+        for g in 0..self.groups.len() {
+            let n = self.period_steps(g, ctx)?;
+            if ctx.step % n != 0 {
+                self.show_next(g, n, ctx, z);
+                continue;
+            }
+            // The part's outputs from the sample at t_k (as the stages of this step saw
+            // them when it has no delay), then its states and memories, each from those
+            // values.
+            fresh.clear();
+            fresh.extend_from_slice(sig);
+            for &b in &self.sample_order {
+                let bl = &self.blocks[b];
+                if bl.sampled == Some(g) {
+                    scratch.clear();
+                    scratch.extend(bl.inputs.iter().map(|&s| fresh[s]));
+                    fresh[b] = self.sampled_value(b, ctx, z, scratch);
+                }
+            }
+            for &b in &self.sample_order {
+                let bl = &self.blocks[b];
+                if bl.sampled == Some(g) {
+                    scratch.clear();
+                    scratch.extend(bl.inputs.iter().map(|&s| fresh[s]));
+                    self.sampled_update(b, z, scratch, fresh[b]);
+                }
+            }
+            self.show_next(g, n, ctx, z);
+        }
+        Ok(())
+    }
+
     fn sample_hit(&self, b: &Block, ctx: &Ctx) -> Result<bool, ModuleError> {
         let Some(t) = b.kind.sample_period() else {
             return Ok(true);
@@ -1259,7 +1579,12 @@ fn index_of(path: &str, name: &str) -> Option<usize> {
         .ok()
 }
 
-fn read_fields(port: &InPort, p: &Payload, sig: &mut [f64]) -> Result<(), ModuleError> {
+fn read_fields(
+    port: &InPort,
+    p: &Payload,
+    sig: &mut [f64],
+    found: &mut Vec<bool>,
+) -> Result<(), ModuleError> {
     let missing = |f: &str| {
         ModuleError::new(format!(
             "input '{}': the {} message has no field '{f}'",
@@ -1310,8 +1635,9 @@ fn read_fields(port: &InPort, p: &Payload, sig: &mut [f64]) -> Result<(), Module
         }
         _ => {
             // Any other kind: walk the message once for the wanted leaves.
-            let mut found = vec![false; port.paths.len()];
-            crate::fields::extract(p, &port.paths, sig, &mut found);
+            found.clear();
+            found.resize(port.paths.len(), false);
+            crate::fields::extract(p, &port.paths, sig, found);
             if let Some(i) = found.iter().position(|f| !f) {
                 return Err(missing(&port.fields[i].0));
             }
@@ -1499,38 +1825,27 @@ impl Module for FcsModule {
         z: &[f64],
         u: &Inputs<'_>,
     ) -> Result<Payload, ModuleError> {
+        let mut y = Payload::Force1D(msgs::Force1D { force_n: 0.0 });
+        self.output_into(port, ctx, x, z, u, &mut y)?;
+        Ok(y)
+    }
+
+    fn output_into(
+        &self,
+        port: usize,
+        ctx: &Ctx,
+        x: &[f64],
+        z: &[f64],
+        u: &Inputs<'_>,
+        out: &mut Payload,
+    ) -> Result<(), ModuleError> {
         let p = self
             .out_ports
             .get(port)
             .ok_or_else(|| ModuleError::new(format!("no output port {port}")))?;
-        let mut sig = vec![0.0; self.blocks.len() + self.n_in];
-        self.signals(&p.blocks, &p.reads, ctx, x, z, u, &mut sig)?;
-        Ok(match &p.fields {
-            OutFields::Control(s) => ControlInputs {
-                elevator_rad: sig[s[0]],
-                aileron_rad: sig[s[1]],
-                rudder_rad: sig[s[2]],
-                throttle: sig[s[3]],
-            }
-            .into(),
-            OutFields::Pilot(s) => PilotCommands {
-                nz_cmd_g: sig[s[0]],
-                roll_rate_cmd_rad_s: sig[s[1]],
-                pedal_rad: sig[s[2]],
-                throttle: sig[s[3]],
-            }
-            .into(),
-            OutFields::Signals { names, slots } => FcsSignals {
-                names: names.clone(),
-                values: slots.iter().map(|&s| sig[s]).collect(),
-            }
-            .into(),
-            OutFields::Named { names, slots } => NamedControls {
-                names: names.clone(),
-                values: slots.iter().map(|&s| sig[s]).collect(),
-            }
-            .into(),
-            OutFields::Generic(f) => generic_payload(p.kind, f, &sig).map_err(ModuleError::new)?,
+        self.with_work(|w| {
+            self.signals_in(w, &p.blocks, &p.reads, ctx, x, z, u)?;
+            self.write_output(p, self.signals_of(w, ctx), out)
         })
     }
 
@@ -1542,22 +1857,29 @@ impl Module for FcsModule {
         u: &Inputs<'_>,
         dx: &mut [f64],
     ) -> Result<(), ModuleError> {
-        let sig = self.evaluate(ctx, x, z, u)?;
-        let mut scratch = Vec::with_capacity(self.max_inputs);
-        for b in &self.blocks {
-            let nx = b.kind.n_states();
-            if nx == 0 || b.sampled.is_some() {
-                continue;
+        self.with_work(|w| {
+            self.signals_in(w, &self.order, &self.all_ports, ctx, x, z, u)?;
+            let sig = if self.groups.is_empty() {
+                &w.memo[usize::from(ctx.stage.clamp(1, 4) - 1)].sig
+            } else {
+                &w.sig
+            };
+            let scratch = &mut w.scratch;
+            for b in &self.blocks {
+                let nx = b.kind.n_states();
+                if nx == 0 || b.sampled.is_some() {
+                    continue;
+                }
+                scratch.clear();
+                scratch.extend(b.inputs.iter().map(|&s| sig[s]));
+                b.kind.derivatives(
+                    &x[b.x_off..b.x_off + nx],
+                    scratch,
+                    &mut dx[b.x_off..b.x_off + nx],
+                );
             }
-            scratch.clear();
-            scratch.extend(b.inputs.iter().map(|&s| sig[s]));
-            b.kind.derivatives(
-                &x[b.x_off..b.x_off + nx],
-                &scratch,
-                &mut dx[b.x_off..b.x_off + nx],
-            );
-        }
-        Ok(())
+            Ok(())
+        })
     }
 
     /// At each step boundary, in this order: (1) the whole diagram is evaluated at
@@ -1573,52 +1895,7 @@ impl Module for FcsModule {
         u: &Inputs<'_>,
     ) -> Result<(), ModuleError> {
         if self.n_zb > 0 {
-            let xk: Vec<f64> = if self.copy_x {
-                z[self.n_zb..self.n_zb + self.n_x].to_vec()
-            } else {
-                Vec::new()
-            };
-            let sig = self.evaluate(ctx, &xk, z, u)?;
-            let mut scratch = Vec::with_capacity(self.max_inputs);
-            for (bi, b) in self.blocks.iter().enumerate() {
-                let nz = b.kind.n_discrete();
-                if nz == 0 || b.sampled.is_some() {
-                    continue;
-                }
-                let hit = self.sample_hit(b, ctx)?;
-                scratch.clear();
-                scratch.extend(b.inputs.iter().map(|&s| sig[s]));
-                b.kind
-                    .update(&mut z[b.z_off..b.z_off + nz], &scratch, sig[bi], hit);
-            }
-            for g in 0..self.groups.len() {
-                let n = self.period_steps(g, ctx)?;
-                if ctx.step % n != 0 {
-                    self.show_next(g, n, ctx, z);
-                    continue;
-                }
-                // The part's outputs from the sample at t_k (as the stages of this
-                // step saw them when it has no delay), then its states and memories,
-                // each from those values.
-                let mut fresh = sig.clone();
-                for &b in &self.sample_order {
-                    let bl = &self.blocks[b];
-                    if bl.sampled == Some(g) {
-                        scratch.clear();
-                        scratch.extend(bl.inputs.iter().map(|&s| fresh[s]));
-                        fresh[b] = self.sampled_value(b, ctx, z, &scratch);
-                    }
-                }
-                for &b in &self.sample_order {
-                    let bl = &self.blocks[b];
-                    if bl.sampled == Some(g) {
-                        scratch.clear();
-                        scratch.extend(bl.inputs.iter().map(|&s| fresh[s]));
-                        self.sampled_update(b, z, &scratch, fresh[b]);
-                    }
-                }
-                self.show_next(g, n, ctx, z);
-            }
+            self.with_work(|w| self.update_discrete(w, ctx, z, u))?;
         }
         for b in &self.blocks {
             let nx = b.kind.n_states();

@@ -37,51 +37,135 @@ pub fn parse_path(p: &str) -> Option<Vec<Seg>> {
     Some(out)
 }
 
-#[derive(Debug, Clone, Copy)]
-enum At {
-    Field(&'static str),
-    Index(usize),
-}
-
 /// Writes the value of each wanted path into `out[slot]`; returns, per wanted path,
 /// whether it was found.
+///
+/// The walk descends only into the fields and elements that some wanted path goes
+/// through, and stops as soon as every wanted path has been found: a message is read
+/// in about as many steps as it has wanted leaves, not as it has leaves.
 pub fn extract<T: Serialize>(
     value: &T,
     wanted: &[(Vec<Seg>, usize)],
     out: &mut [f64],
     found: &mut [bool],
 ) {
+    if wanted.is_empty() {
+        return;
+    }
     let mut w = Walker {
-        path: Vec::with_capacity(4),
-        wanted,
+        depth: 0,
+        // Each wanted path is one bit; more than 64 are read in chunks of 64.
+        alive: 0,
+        left: 0,
+        wanted: &[],
         out,
-        found,
+        found: &mut [],
     };
-    // The walker never fails: its error type exists only to satisfy serde.
-    let _ = value.serialize(&mut w);
+    for (chunk, fchunk) in wanted.chunks(64).zip(found.chunks_mut(64)) {
+        w.depth = 0;
+        w.alive = if chunk.len() == 64 {
+            u64::MAX
+        } else {
+            (1u64 << chunk.len()) - 1
+        };
+        w.left = fchunk.iter().filter(|f| !**f).count();
+        if w.left == 0 {
+            continue;
+        }
+        w.wanted = chunk;
+        w.found = fchunk;
+        // The walker fails only to stop early: its error type exists to satisfy serde.
+        let _ = value.serialize(&mut w);
+    }
 }
 
 struct Walker<'a> {
-    path: Vec<At>,
+    /// Segments of the current position below the message.
+    depth: usize,
+    /// The wanted paths (bits, by index into `wanted`) whose first `depth` segments are
+    /// the current position.
+    alive: u64,
+    /// Wanted paths not found yet.
+    left: usize,
     wanted: &'a [(Vec<Seg>, usize)],
     out: &'a mut [f64],
     found: &'a mut [bool],
 }
 
+/// The bits of `alive` whose path continues with a segment for which `is` holds.
+#[inline]
+fn next_alive(
+    wanted: &[(Vec<Seg>, usize)],
+    alive: u64,
+    depth: usize,
+    is: impl Fn(&Seg) -> bool,
+) -> u64 {
+    let mut bits = alive;
+    let mut next = 0;
+    while bits != 0 {
+        let i = bits.trailing_zeros() as usize;
+        bits &= bits - 1;
+        if wanted[i].0.get(depth).is_some_and(&is) {
+            next |= 1 << i;
+        }
+    }
+    next
+}
+
 impl Walker<'_> {
-    fn leaf(&mut self, v: f64) {
-        for (i, (p, slot)) in self.wanted.iter().enumerate() {
-            if p.len() == self.path.len()
-                && p.iter().zip(&self.path).all(|(a, b)| match (a, b) {
-                    (Seg::Field(x), At::Field(y)) => x == y,
-                    (Seg::Index(x), At::Index(y)) => x == y,
-                    _ => false,
-                })
-            {
+    fn leaf(&mut self, v: f64) -> Result<(), Never> {
+        let mut bits = self.alive;
+        while bits != 0 {
+            let i = bits.trailing_zeros() as usize;
+            bits &= bits - 1;
+            let (p, slot) = &self.wanted[i];
+            if p.len() == self.depth {
                 self.out[*slot] = v;
-                self.found[i] = true;
+                if !self.found[i] {
+                    self.found[i] = true;
+                    self.left -= 1;
+                }
             }
         }
+        if self.left == 0 {
+            // Everything wanted is read: stop the walk.
+            return Err(Never);
+        }
+        Ok(())
+    }
+
+    /// Serializes `v` one segment further down, if a wanted path goes there.
+    fn descend<T: ?Sized + Serialize>(&mut self, next: u64, v: &T) -> Result<(), Never> {
+        if next == 0 {
+            return Ok(());
+        }
+        let alive = self.alive;
+        self.alive = next;
+        self.depth += 1;
+        let r = v.serialize(&mut *self);
+        self.depth -= 1;
+        self.alive = alive;
+        r
+    }
+
+    fn field<T: ?Sized + Serialize>(&mut self, key: &str, v: &T) -> Result<(), Never> {
+        let next = next_alive(
+            self.wanted,
+            self.alive,
+            self.depth,
+            |s| matches!(s, Seg::Field(x) if x == key),
+        );
+        self.descend(next, v)
+    }
+
+    fn element<T: ?Sized + Serialize>(&mut self, i: usize, v: &T) -> Result<(), Never> {
+        let next = next_alive(
+            self.wanted,
+            self.alive,
+            self.depth,
+            |s| matches!(s, Seg::Index(x) if *x == i),
+        );
+        self.descend(next, v)
     }
 }
 
@@ -107,8 +191,7 @@ struct Seq<'a, 'b> {
 macro_rules! leaf_num {
     ($($f:ident: $t:ty),*) => {
         $(fn $f(self, v: $t) -> Result<(), Never> {
-            self.leaf(v as f64);
-            Ok(())
+            self.leaf(v as f64)
         })*
     };
 }
@@ -209,9 +292,7 @@ impl<'a, 'b> ser::Serializer for &'a mut Walker<'b> {
 
 impl Seq<'_, '_> {
     fn element<T: ?Sized + Serialize>(&mut self, v: &T) -> Result<(), Never> {
-        self.w.path.push(At::Index(self.i));
-        let r = v.serialize(&mut *self.w);
-        self.w.path.pop();
+        let r = self.w.element(self.i, v);
         self.i += 1;
         r
     }
@@ -266,10 +347,7 @@ impl ser::SerializeStruct for &mut Walker<'_> {
         key: &'static str,
         v: &T,
     ) -> Result<(), Never> {
-        self.path.push(At::Field(key));
-        let r = v.serialize(&mut **self);
-        self.path.pop();
-        r
+        self.field(key, v)
     }
     fn end(self) -> Result<(), Never> {
         Ok(())
@@ -283,10 +361,7 @@ impl ser::SerializeStructVariant for &mut Walker<'_> {
         key: &'static str,
         v: &T,
     ) -> Result<(), Never> {
-        self.path.push(At::Field(key));
-        let r = v.serialize(&mut **self);
-        self.path.pop();
-        r
+        self.field(key, v)
     }
     fn end(self) -> Result<(), Never> {
         Ok(())
@@ -330,6 +405,42 @@ mod tests {
             }
         }
         assert_eq!(parse_path("a.b[2][3]").unwrap().len(), 4);
+        // A path wanted twice, a missing field, an index past the end, a path below a
+        // leaf and one that stops at a vector: found where it is a leaf, else not.
+        let p = &ps[1];
+        let wanted: Vec<_> = [
+            "twist_rate_rad_s[2]",
+            "plunge_m[1]",
+            "twist_rate_rad_s[2]",
+            "no_such_field",
+            "plunge_m[5]",
+            "plunge_m[0][1]",
+            "plunge_rate_m_s",
+        ]
+        .iter()
+        .enumerate()
+        .map(|(i, n)| (parse_path(n).unwrap(), i))
+        .collect();
+        let mut out = vec![f64::NAN; wanted.len()];
+        let mut found = vec![false; wanted.len()];
+        extract(p, &wanted, &mut out, &mut found);
+        assert_eq!(found, [true, true, true, false, false, false, false]);
+        assert_eq!(out[..3], [9.0, 0.2, 9.0]);
+        assert!(out[3..].iter().all(|v| v.is_nan()));
+        // More than 64 wanted paths (read 64 at a time).
+        let many: Vec<_> = (0..70)
+            .map(|i| {
+                (
+                    parse_path(["plunge_m[1]", "twist_rate_rad_s[0]"][i % 2]).unwrap(),
+                    i,
+                )
+            })
+            .collect();
+        let mut out = vec![f64::NAN; 70];
+        let mut found = vec![false; 70];
+        extract(p, &many, &mut out, &mut found);
+        assert!(found.iter().all(|&f| f));
+        assert!((0..70).all(|i| out[i] == [0.2, 7.0][i % 2]));
         assert!(parse_path("a[x]").is_none());
     }
 }
