@@ -73,11 +73,11 @@ fn missiles_on_distributed_equals_in_process() {
 }
 
 /// Co-location (issue 12 item 4): the complete model with its nodes grouped into
-/// processes three ways gives the in-process file byte for byte, and each run's summary
+/// processes four ways gives the in-process file byte for byte, and each run's summary
 /// names its processes and the critical path that remains, as
 /// `Scenario::critical_path` computes it from the feedthrough graph.
 #[test]
-fn complete_model_grouped_three_ways_equals_in_process() {
+fn complete_model_grouped_four_ways_equals_in_process() {
     let dir = scratch("complete-colocated");
     let s = short_copy("f16_complete.toml", 0.2, &dir);
     let reference = dir.join("in_process.mcap");
@@ -88,11 +88,16 @@ fn complete_model_grouped_three_ways_equals_in_process() {
     // discipline but the structure in one process (the loop modes -> wing -> modes
     // crosses twice a stage); the structure with the wing and the flight-control law
     // with the rigid body (each feedthrough loop closes inside a process but the state
-    // -> increment -> acceleration chain crosses twice).
-    let cases: [(&[&str], usize, usize); 3] = [
+    // -> increment -> acceleration chain crosses twice); everything but the pilot in one
+    // process (no wire of a loop crosses: the process computes up to the coordinator's
+    // grant on the pilot's commands at once, more than zenoh's queue to the recorder
+    // holds, which deadlocked zenoh's one thread in a data callback before the process
+    // took such messages on its main thread).
+    let cases: [(&[&str], usize, usize); 4] = [
         (&["rigid,aero,engine"], 5, 3),
         (&["rigid,aero,engine,wing,fcs,pilot"], 2, 2),
         (&["modes,wing", "rigid,aero,engine,fcs"], 3, 2),
+        (&["rigid,aero,engine,wing,fcs,modes"], 2, 0),
     ];
     for (i, (groups, procs, hops)) in cases.iter().enumerate() {
         let out = dir.join(format!("grouped{i}.mcap"));
@@ -168,4 +173,35 @@ fn critical_path_counts_only_wires_between_processes() {
         cp.crossing,
         [("pilot/commands".to_owned(), "fcs".to_owned())]
     );
+}
+
+/// Which processes take their messages on the main thread (`Scenario::feeds_back`
+/// false: nothing they write comes back to them), by hand from the wiring: in the
+/// oscillator every node's output returns through the coupling; in the complete model
+/// the pilot (no inputs) and everything but the pilot (its one outside input is the
+/// pilot's) are fed by nothing they write, while the structure alone or the flight
+/// control law alone sit in loops through the others.
+#[test]
+fn feedback_through_other_processes_by_hand() {
+    let load = |n: &str| {
+        lockstep::Scenario::load(
+            &root().join("configs/scenarios").join(n),
+            asesim_nodes::DISCIPLINES,
+        )
+        .unwrap()
+    };
+    let names = |g: &[&str]| g.iter().map(|n| (*n).to_owned()).collect::<Vec<_>>();
+    let s = load("oscillator.toml");
+    for n in ["mass_a", "mass_b", "coupling"] {
+        assert!(s.feeds_back(&names(&[n])), "{n}");
+    }
+    assert!(s.feeds_back(&names(&["mass_a", "coupling"])));
+    assert!(!s.feeds_back(&names(&["mass_a", "mass_b", "coupling"])));
+    let c = load("f16_complete.toml");
+    assert!(!c.feeds_back(&names(&["pilot"])));
+    assert!(!c.feeds_back(&names(&["rigid", "aero", "engine", "wing", "fcs", "modes"])));
+    for n in ["modes", "fcs", "rigid", "wing"] {
+        assert!(c.feeds_back(&names(&[n])), "{n}");
+    }
+    assert!(c.feeds_back(&names(&["rigid", "aero", "engine", "wing", "fcs", "pilot"])));
 }

@@ -568,6 +568,43 @@ impl Scenario {
         self.nodes.iter().find(|n| n.config.name == name)
     }
 
+    /// Whether the nodes of `group` (one process) read, through nodes outside it, what
+    /// they themselves write. Such a process advances about a stage per message it
+    /// receives; one that does not (its inputs come only from upstream of it: a pilot, a
+    /// gust, nothing) may compute up to the coordinator's grant at once on what it has
+    /// received. Every node outside `group` is taken as a process of its own; grouping
+    /// them can only add such loops, never remove one.
+    pub fn feeds_back(&self, group: &[String]) -> bool {
+        let inside = |n: &str| group.iter().any(|g| g == n);
+        // Readers of each node (node -> the nodes with an input from it).
+        let readers = |n: &str| -> Vec<&str> {
+            self.nodes
+                .iter()
+                .filter(|r| r.sources.iter().any(|s| s.node == n))
+                .map(|r| r.config.name.as_str())
+                .collect()
+        };
+        let mut seen: Vec<&str> = Vec::new();
+        let mut todo: Vec<&str> = group
+            .iter()
+            .flat_map(|g| readers(g))
+            .filter(|r| !inside(r))
+            .collect();
+        while let Some(n) = todo.pop() {
+            if seen.contains(&n) {
+                continue;
+            }
+            seen.push(n);
+            for r in readers(n) {
+                if inside(r) {
+                    return true;
+                }
+                todo.push(r);
+            }
+        }
+        false
+    }
+
     /// Every output channel of the run, in scenario order: (node, port, kind).
     pub fn channels(&self) -> Vec<(String, String, msgs::PayloadKind)> {
         self.nodes

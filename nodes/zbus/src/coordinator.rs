@@ -329,6 +329,7 @@ fn pump(ep: &mut Endpoint, seen: &mut BTreeMap<String, Seen>, timeout: Duration)
                 }
             }
             Event::Data { .. }
+            | Event::Delivery { .. }
             | Event::Control(_)
             | Event::Hello(_)
             | Event::Batching(_)

@@ -206,18 +206,36 @@ pub fn run_nodes(
     for p in &providers {
         ep.subscribe_hello(p)?;
     }
+    // A process whose inputs do not depend on its outputs may compute up to the grant
+    // (thousands of steps) on one message. In zenoh's callback that would deadlock:
+    // zenoh has one thread here, its transmit task cannot run while the callback
+    // waits for room in the queue to a peer, and the main thread would wait for the
+    // lock the callback holds. Such a process takes its messages on the main thread,
+    // where a full queue only makes it wait; a process inside a loop advances about a
+    // stage per message and keeps the callback's path (no thread hand-off per hop).
+    let on_main_thread = !scenario.feeds_back(nodes);
+    let mut routes: Vec<(Vec<(usize, usize)>, String)> = Vec::new();
     for ((node, port), route) in external {
-        let core = Arc::clone(&core);
         let what = format!("message on {node}/{port}");
-        let callback = Arc::new(move |bytes: &[u8], s: &zenoh::sample::Sample| {
-            let sent_ns = s.attachment().and_then(|a| {
-                let b = a.to_bytes();
-                <[u8; 8]>::try_from(&b[..]).ok().map(u64::from_le_bytes)
-            });
-            if let Ok(mut c) = core.lock() {
-                c.on_data(&route, bytes, sent_ns, &what);
-            }
-        });
+        let callback: Arc<dyn Fn(&[u8], &zenoh::sample::Sample) + Send + Sync> = if on_main_thread {
+            let input = routes.len();
+            routes.push((route, what));
+            let tx = ep.sender();
+            Arc::new(move |bytes: &[u8], s: &zenoh::sample::Sample| {
+                let _ = tx.send(Event::Delivery {
+                    input,
+                    bytes: bytes.to_vec(),
+                    sent_ns: sent_ns(s),
+                });
+            })
+        } else {
+            let core = Arc::clone(&core);
+            Arc::new(move |bytes: &[u8], s: &zenoh::sample::Sample| {
+                if let Ok(mut c) = core.lock() {
+                    c.on_data(&route, bytes, sent_ns(s), &what);
+                }
+            })
+        };
         // One subscriber per stage key rather than one on `.../{port}/*`: zenoh keeps
         // the routes of a key it has a resource for, and matches a key it has none
         // for against every subscription for each message (the largest zenoh cost in
@@ -245,7 +263,14 @@ pub fn run_nodes(
     // With [run.stop_on_divergence] the coordinator may end the run before the last
     // step (the recorder found it diverging): that end is a clean one.
     let may_end_early = run.stop_on_divergence.is_some();
-    let result = serve(&mut ep, &core, &mut hello, may_end_early, &mut watch);
+    let result = serve(
+        &mut ep,
+        &core,
+        &routes,
+        &mut hello,
+        may_end_early,
+        &mut watch,
+    );
     if let Err(e) = &result {
         let msg = format!("{e:#}");
         // No computing past this point (the callbacks stop at a failure), so that the
@@ -349,6 +374,14 @@ fn record_batch_steps() -> Result<u64> {
             _ => bail!("{VAR}={v}: expected a whole number of steps from 0 to 64"),
         },
     }
+}
+
+/// The send time a message carries in its attachment (`--hop-timing`).
+fn sent_ns(s: &zenoh::sample::Sample) -> Option<u64> {
+    s.attachment().and_then(|a| {
+        let b = a.to_bytes();
+        <[u8; 8]>::try_from(&b[..]).ok().map(u64::from_le_bytes)
+    })
 }
 
 fn now_ns() -> u64 {
@@ -650,6 +683,7 @@ fn test_drop() -> Result<Option<(String, String, u64, u8)>> {
 fn serve(
     ep: &mut Endpoint,
     core: &Mutex<Core>,
+    routes: &[(Vec<(usize, usize)>, String)],
     hello: &mut Hello,
     may_end_early: bool,
     watch: &mut CoordinatorWatch,
@@ -701,6 +735,15 @@ fn serve(
         while let Some(e) = ev {
             match e {
                 Event::Hello(node) => hello.heard_from(&node),
+                Event::Delivery {
+                    input,
+                    bytes,
+                    sent_ns,
+                } => {
+                    if let Some((route, what)) = routes.get(input) {
+                        lock()?.on_data(route, &bytes, sent_ns, what);
+                    }
+                }
                 Event::Data { .. }
                 | Event::Batching(_)
                 | Event::Records { .. }

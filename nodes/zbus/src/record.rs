@@ -322,7 +322,7 @@ fn serve(
                         );
                     }
                 }
-                Event::Status(_) | Event::Wake => {}
+                Event::Status(_) | Event::Wake | Event::Delivery { .. } => {}
             }
             ev = ep.rx.try_recv().ok();
         }

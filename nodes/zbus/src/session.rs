@@ -169,6 +169,13 @@ pub enum Event {
         port: String,
         bytes: Vec<u8>,
     },
+    /// A data message for the main thread of a node process that takes its messages
+    /// there (`input`: the process's index of the port it came on), with its send time.
+    Delivery {
+        input: usize,
+        bytes: Vec<u8>,
+        sent_ns: Option<u64>,
+    },
     /// A hello from `node` (the join handshake).
     Hello(String),
     /// `node`'s hello says its recorded outputs come in record batches (sent before
