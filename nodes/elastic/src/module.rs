@@ -7,8 +7,9 @@ use crate::modal::{Attachment, ModalData, ModeSelection};
 use lockstep::scenario::params;
 use lockstep::{ConfigError, Ctx, InputSpec, Inputs, Module, ModuleError, NodeConfig, OutputSpec};
 use msgs::{ElasticAcceleration, ElasticMotion, Payload, PayloadKind, StripLoads, StripMotion};
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, DVectorView};
 use serde::{Deserialize, Serialize};
+use std::cell::RefCell;
 use std::path::{Path, PathBuf};
 
 /// `[node.params]` of a `modal` node (see the crate docs for an example).
@@ -183,6 +184,119 @@ pub struct Elastic {
     /// generalized forces and the apparent mass by matrix products.
     phi_h: DMatrix<f64>,
     phi_t: DMatrix<f64>,
+    /// Buffers of the accelerations' products and solve, reused from one evaluation
+    /// to the next (a module is evaluated by one thread at a time).
+    work: RefCell<Work>,
+}
+
+/// The accelerations' buffers: the generalized forces, the products of the apparent
+/// mass, the effective mass and its LU factors.
+#[derive(Debug, Clone)]
+struct Work {
+    g_lift: DVector<f64>,
+    g_moment: DVector<f64>,
+    xh: DMatrix<f64>,
+    xt: DMatrix<f64>,
+    a_h: DMatrix<f64>,
+    a_t: DMatrix<f64>,
+    m_eff: DMatrix<f64>,
+    rhs: Vec<f64>,
+    pivots: Vec<(usize, usize)>,
+}
+
+impl Work {
+    fn new(ns: usize, n: usize) -> Self {
+        Self {
+            g_lift: DVector::zeros(n),
+            g_moment: DVector::zeros(n),
+            xh: DMatrix::zeros(ns, n),
+            xt: DMatrix::zeros(ns, n),
+            a_h: DMatrix::zeros(n, n),
+            a_t: DMatrix::zeros(n, n),
+            m_eff: DMatrix::zeros(n, n),
+            rhs: Vec::with_capacity(n),
+            pivots: Vec::with_capacity(n),
+        }
+    }
+}
+
+/// `(-alpha) * x + y` as nalgebra's `axpy(-alpha, x, 1)` computes it, bit for bit.
+#[inline(always)]
+fn axpy_neg(alpha: f64, x: f64, y: f64) -> f64 {
+    -alpha * x * 1.0 + 1.0 * y
+}
+
+/// LU factorization with partial pivoting of the n x n column-major `a` in place, the
+/// row swaps in `pivots`: the arithmetic of `nalgebra::LU::new` (0.33), operation for
+/// operation, so that [`lu_solve`] gives the bits of `a.lu().solve(b)` with no
+/// allocation (checked against nalgebra in the tests).
+fn lu_factor(a: &mut [f64], n: usize, pivots: &mut Vec<(usize, usize)>) {
+    pivots.clear();
+    let at = |r: usize, c: usize| r + c * n;
+    for i in 0..n {
+        // icamax: the first largest |a| of the column from the diagonal down.
+        let mut piv = i;
+        let mut max = a[at(i, i)].abs();
+        for r in i + 1..n {
+            let v = a[at(r, i)].abs();
+            if v > max {
+                max = v;
+                piv = r;
+            }
+        }
+        let diag = a[at(piv, i)];
+        if diag == 0.0 {
+            continue;
+        }
+        if piv != i {
+            pivots.push((i, piv));
+            for c in 0..i {
+                a.swap(at(i, c), at(piv, c));
+            }
+            a.swap(at(i, i), at(piv, i));
+        }
+        let inv_diag = 1.0 / diag;
+        for r in i + 1..n {
+            a[at(r, i)] *= inv_diag;
+        }
+        for k in i + 1..n {
+            if piv != i {
+                a.swap(at(i, k), at(piv, k));
+            }
+            let p = a[at(i, k)];
+            for r in i + 1..n {
+                a[at(r, k)] = axpy_neg(p, a[at(r, i)], a[at(r, k)]);
+            }
+        }
+    }
+}
+
+/// Solves `LU x = b` in place from [`lu_factor`]'s result (`LU::solve_mut`'s
+/// arithmetic); `false` if U has a zero on its diagonal (the matrix is singular).
+fn lu_solve(lu: &[f64], n: usize, pivots: &[(usize, usize)], b: &mut [f64]) -> bool {
+    let at = |r: usize, c: usize| r + c * n;
+    for &(i, p) in pivots {
+        b.swap(i, p);
+    }
+    // L has a unit diagonal.
+    for i in 0..n.saturating_sub(1) {
+        let coeff = b[i] / 1.0;
+        for r in i + 1..n {
+            b[r] = axpy_neg(coeff, lu[at(r, i)], b[r]);
+        }
+    }
+    for i in (0..n).rev() {
+        let diag = lu[at(i, i)];
+        if diag == 0.0 {
+            return false;
+        }
+        let coeff = b[i] / diag;
+        b[i] = coeff;
+        for r in 0..i {
+            b[r] = axpy_neg(coeff, lu[at(r, i)], b[r]);
+        }
+    }
+    true
 }
 
 /// Rows = strips, columns = modes.
@@ -342,6 +456,7 @@ impl Elastic {
             n_strips: prep.strip_plunge.len(),
             phi_h: strip_matrix(&prep.strip_plunge, prep.omega_rad_s.len()),
             phi_t: strip_matrix(&prep.strip_twist, prep.omega_rad_s.len()),
+            work: RefCell::new(Work::new(prep.strip_plunge.len(), prep.omega_rad_s.len())),
             prep,
             aerodynamics: p.aerodynamics,
             grid_output: p.grid_output,
@@ -376,6 +491,7 @@ impl Elastic {
             n_strips: prep.strip_plunge.len(),
             phi_h: strip_matrix(&prep.strip_plunge, prep.omega_rad_s.len()),
             phi_t: strip_matrix(&prep.strip_twist, prep.omega_rad_s.len()),
+            work: RefCell::new(Work::new(prep.strip_plunge.len(), prep.omega_rad_s.len())),
             prep,
             aerodynamics,
             grid_output: true,
@@ -402,17 +518,50 @@ impl Elastic {
         qd: &[f64],
         loads: Option<&StripLoads>,
     ) -> Result<Vec<f64>, ModuleError> {
+        let mut qdd = vec![0.0; self.n_modes()];
+        self.accelerations_into(q, qd, loads, &mut qdd)?;
+        Ok(qdd)
+    }
+
+    /// [`Elastic::accelerations`] into `qdd` (length n), with no allocation.
+    pub fn accelerations_into(
+        &self,
+        q: &[f64],
+        qd: &[f64],
+        loads: Option<&StripLoads>,
+        qdd: &mut [f64],
+    ) -> Result<(), ModuleError> {
+        match self.work.try_borrow_mut() {
+            Ok(mut w) => self.accelerations_in(&mut w, q, qd, loads, qdd),
+            Err(_) => {
+                let mut w = Work::new(self.n_strips, self.n_modes());
+                self.accelerations_in(&mut w, q, qd, loads, qdd)
+            }
+        }
+    }
+
+    fn accelerations_in(
+        &self,
+        w: &mut Work,
+        q: &[f64],
+        qd: &[f64],
+        loads: Option<&StripLoads>,
+        qdd: &mut [f64],
+    ) -> Result<(), ModuleError> {
         let pr = &self.prep;
         let n = self.n_modes();
         // Structural terms, K = M w^2 (Eq. 24) and C = 2 zeta w M.
-        let mut rhs: Vec<f64> = (0..n)
-            .map(|i| {
-                let (w, m) = (pr.omega_rad_s[i], pr.generalized_mass_kg[i]);
-                -m * (2.0 * pr.zeta[i] * w * qd[i] + w * w * q[i])
-            })
-            .collect();
+        let rhs = &mut w.rhs;
+        rhs.clear();
+        rhs.extend((0..n).map(|i| {
+            let (w, m) = (pr.omega_rad_s[i], pr.generalized_mass_kg[i]);
+            -m * (2.0 * pr.zeta[i] * w * qd[i] + w * w * q[i])
+        }));
         let Some(l) = loads else {
-            return Ok((0..n).map(|i| rhs[i] / pr.generalized_mass_kg[i]).collect());
+            for ((a, r), m) in qdd.iter_mut().zip(rhs.iter()).zip(&pr.generalized_mass_kg) {
+                *a = r / m;
+            }
+            return Ok(());
         };
         let ns = self.n_strips;
         let lens = [
@@ -441,28 +590,50 @@ impl Elastic {
         }
         // G = Phi^T P (Eq. 26): work of lift on plunge (both up) and moment on twist
         // (both nose up). The apparent-mass part, linear in (h'', theta'') = Phi q'',
-        // goes to the left: (M - Phi^T A Phi) q'' = G0 - C q' - K q.
-        let col = |v: &[f64]| DVector::from_column_slice(v);
+        // goes to the left: (M - Phi^T A Phi) q'' = G0 - C q' - K q. The products are
+        // nalgebra's (`tr_mul_to`, the arithmetic of `tr_mul`) into kept buffers.
         let (ph, pt) = (&self.phi_h, &self.phi_t);
-        let g = ph.tr_mul(&col(&l.lift_n)) + pt.tr_mul(&col(&l.moment_n_m));
+        ph.tr_mul_to(&DVectorView::from_slice(&l.lift_n, ns), &mut w.g_lift);
+        pt.tr_mul_to(&DVectorView::from_slice(&l.moment_n_m, ns), &mut w.g_moment);
         // Per strip (lift, moment) = A (h'', theta''): Phi^T A Phi by two products.
-        let rows = |a: &[f64], b: &[f64]| {
-            DMatrix::from_fn(ns, n, |s, i| a[s] * ph[(s, i)] + b[s] * pt[(s, i)])
+        let rows = |x: &mut DMatrix<f64>, a: &[f64], b: &[f64]| {
+            let (phs, pts) = (ph.as_slice(), pt.as_slice());
+            for (k, v) in x.as_mut_slice().iter_mut().enumerate() {
+                let s = k % ns;
+                *v = a[s] * phs[k] + b[s] * pts[k];
+            }
         };
-        let xh = rows(&l.lift_per_plunge_accel_kg, &l.lift_per_twist_accel_kg_m);
-        let xt = rows(
+        rows(
+            &mut w.xh,
+            &l.lift_per_plunge_accel_kg,
+            &l.lift_per_twist_accel_kg_m,
+        );
+        rows(
+            &mut w.xt,
             &l.moment_per_plunge_accel_kg_m,
             &l.moment_per_twist_accel_kg_m2,
         );
-        let mut m_eff = -(ph.tr_mul(&xh) + pt.tr_mul(&xt));
-        for i in 0..n {
-            m_eff[(i, i)] += pr.generalized_mass_kg[i];
-            rhs[i] += g[i];
+        ph.tr_mul_to(&w.xh, &mut w.a_h);
+        pt.tr_mul_to(&w.xt, &mut w.a_t);
+        for ((m, a), b) in w
+            .m_eff
+            .as_mut_slice()
+            .iter_mut()
+            .zip(w.a_h.as_slice())
+            .zip(w.a_t.as_slice())
+        {
+            *m = -(a + b);
         }
-        let qdd = m_eff.lu().solve(&DVector::from_vec(rhs)).ok_or_else(|| {
-            ModuleError::new("the effective mass M - Phi^T A Phi is singular (apparent-mass coefficients cancel the structure's mass)")
-        })?;
-        Ok(qdd.iter().copied().collect())
+        for (i, r) in rhs.iter_mut().enumerate() {
+            w.m_eff[(i, i)] += pr.generalized_mass_kg[i];
+            *r += w.g_lift[i] + w.g_moment[i];
+        }
+        lu_factor(w.m_eff.as_mut_slice(), n, &mut w.pivots);
+        if !lu_solve(w.m_eff.as_slice(), n, &w.pivots, rhs) {
+            return Err(ModuleError::new("the effective mass M - Phi^T A Phi is singular (apparent-mass coefficients cancel the structure's mass)"));
+        }
+        qdd.copy_from_slice(rhs);
+        Ok(())
     }
 
     fn ports(&self) -> Vec<Port> {
@@ -484,19 +655,45 @@ impl Elastic {
         }
     }
 
-    fn motion(&self, shapes: &[[Vec<f64>; 6]], q: &[f64], qd: &[f64]) -> ElasticMotion {
-        let dot = |r: &[f64], v: &[f64]| r.iter().zip(v).map(|(a, b)| a * b).sum::<f64>();
+    /// The motion of the points of `shapes` into `out` (its vectors reused).
+    fn motion_into(shapes: &[[Vec<f64>; 6]], q: &[f64], qd: &[f64], out: &mut ElasticMotion) {
         let pick = |s: &[Vec<f64>; 6], v: &[f64], off: usize| {
             [dot(&s[off], v), dot(&s[off + 1], v), dot(&s[off + 2], v)]
         };
-        ElasticMotion {
-            modal_q: q.to_vec(),
-            modal_q_rate_per_s: qd.to_vec(),
-            displacement_m: shapes.iter().map(|s| pick(s, q, 0)).collect(),
-            rotation_rad: shapes.iter().map(|s| pick(s, q, 3)).collect(),
-            velocity_m_s: shapes.iter().map(|s| pick(s, qd, 0)).collect(),
-            rotation_rate_rad_s: shapes.iter().map(|s| pick(s, qd, 3)).collect(),
-        }
+        refill(&mut out.modal_q, q.iter().copied());
+        refill(&mut out.modal_q_rate_per_s, qd.iter().copied());
+        refill(
+            &mut out.displacement_m,
+            shapes.iter().map(|s| pick(s, q, 0)),
+        );
+        refill(&mut out.rotation_rad, shapes.iter().map(|s| pick(s, q, 3)));
+        refill(&mut out.velocity_m_s, shapes.iter().map(|s| pick(s, qd, 0)));
+        refill(
+            &mut out.rotation_rate_rad_s,
+            shapes.iter().map(|s| pick(s, qd, 3)),
+        );
+    }
+}
+
+/// The sum of the products, in order (the outputs' projection on the shapes).
+fn dot(r: &[f64], v: &[f64]) -> f64 {
+    r.iter().zip(v).map(|(a, b)| a * b).sum::<f64>()
+}
+
+/// `v` holding exactly the items of `it`, its storage reused.
+fn refill<T>(v: &mut Vec<T>, it: impl Iterator<Item = T>) {
+    v.clear();
+    v.extend(it);
+}
+
+fn empty_motion() -> ElasticMotion {
+    ElasticMotion {
+        modal_q: Vec::new(),
+        modal_q_rate_per_s: Vec::new(),
+        displacement_m: Vec::new(),
+        rotation_rad: Vec::new(),
+        velocity_m_s: Vec::new(),
+        rotation_rate_rad_s: Vec::new(),
     }
 }
 
@@ -542,30 +739,76 @@ impl Module for Elastic {
     fn output(
         &self,
         port: usize,
+        ctx: &Ctx,
+        x: &[f64],
+        z: &[f64],
+        u: &Inputs<'_>,
+    ) -> Result<Payload, ModuleError> {
+        let mut y = Payload::Force1D(msgs::Force1D { force_n: 0.0 });
+        self.output_into(port, ctx, x, z, u, &mut y)?;
+        Ok(y)
+    }
+    fn output_into(
+        &self,
+        port: usize,
         _: &Ctx,
         x: &[f64],
         _: &[f64],
         u: &Inputs<'_>,
-    ) -> Result<Payload, ModuleError> {
+        out: &mut Payload,
+    ) -> Result<(), ModuleError> {
         let n = self.n_modes();
         let (q, qd) = (&x[..n], &x[n..2 * n]);
-        let dot = |r: &[f64], v: &[f64]| r.iter().zip(v).map(|(a, b)| a * b).sum::<f64>();
         let pr = &self.prep;
-        match self.ports().get(port) {
-            Some(Port::Strips) => Ok(StripMotion {
-                plunge_m: pr.strip_plunge.iter().map(|r| dot(r, q)).collect(),
-                plunge_rate_m_s: pr.strip_plunge.iter().map(|r| dot(r, qd)).collect(),
-                twist_rad: pr.strip_twist.iter().map(|r| dot(r, q)).collect(),
-                twist_rate_rad_s: pr.strip_twist.iter().map(|r| dot(r, qd)).collect(),
+        let port = match (port, self.grid_output) {
+            (0, _) => Port::Strips,
+            (1, _) => Port::Sensors,
+            (2, true) => Port::Grids,
+            (2, false) | (3, true) if self.acceleration_output => Port::SensorAccelerations,
+            _ => return Err(ModuleError::new(format!("no output port {port}"))),
+        };
+        match port {
+            Port::Strips => {
+                if !matches!(out, Payload::StripMotion(_)) {
+                    *out = StripMotion {
+                        plunge_m: Vec::new(),
+                        plunge_rate_m_s: Vec::new(),
+                        twist_rad: Vec::new(),
+                        twist_rate_rad_s: Vec::new(),
+                    }
+                    .into();
+                }
+                if let Payload::StripMotion(m) = out {
+                    refill(&mut m.plunge_m, pr.strip_plunge.iter().map(|r| dot(r, q)));
+                    refill(
+                        &mut m.plunge_rate_m_s,
+                        pr.strip_plunge.iter().map(|r| dot(r, qd)),
+                    );
+                    refill(&mut m.twist_rad, pr.strip_twist.iter().map(|r| dot(r, q)));
+                    refill(
+                        &mut m.twist_rate_rad_s,
+                        pr.strip_twist.iter().map(|r| dot(r, qd)),
+                    );
+                }
             }
-            .into()),
-            Some(Port::Sensors) => Ok(self.motion(&pr.sensor_shapes, q, qd).into()),
-            Some(Port::Grids) => Ok(self.motion(&pr.grid_shapes, q, qd).into()),
-            Some(Port::SensorAccelerations) => {
+            Port::Sensors | Port::Grids => {
+                if !matches!(out, Payload::ElasticMotion(_)) {
+                    *out = empty_motion().into();
+                }
+                if let Payload::ElasticMotion(m) = out {
+                    let shapes = if port == Port::Sensors {
+                        &pr.sensor_shapes
+                    } else {
+                        &pr.grid_shapes
+                    };
+                    Self::motion_into(shapes, q, qd, m);
+                }
+            }
+            Port::SensorAccelerations => {
                 let qdd = self.accelerations(q, qd, self.loads(u)?)?;
                 let pick =
                     |s: &[Vec<f64>; 6], off: usize| [0, 1, 2].map(|k| dot(&s[off + k], &qdd));
-                Ok(ElasticAcceleration {
+                *out = ElasticAcceleration {
                     acceleration_m_s2: pr.sensor_shapes.iter().map(|s| pick(s, 0)).collect(),
                     angular_acceleration_rad_s2: pr
                         .sensor_shapes
@@ -574,10 +817,10 @@ impl Module for Elastic {
                         .collect(),
                     modal_q_accel_per_s2: qdd,
                 }
-                .into())
+                .into();
             }
-            None => Err(ModuleError::new(format!("no output port {port}"))),
         }
+        Ok(())
     }
     fn derivatives(
         &self,
@@ -588,9 +831,70 @@ impl Module for Elastic {
         dx: &mut [f64],
     ) -> Result<(), ModuleError> {
         let n = self.n_modes();
-        let qdd = self.accelerations(&x[..n], &x[n..2 * n], self.loads(u)?)?;
-        dx[..n].copy_from_slice(&x[n..2 * n]);
-        dx[n..2 * n].copy_from_slice(&qdd);
+        let loads = self.loads(u)?;
+        let (dq, dqd) = dx[..2 * n].split_at_mut(n);
+        self.accelerations_into(&x[..n], &x[n..2 * n], loads, dqd)?;
+        dq.copy_from_slice(&x[n..2 * n]);
         Ok(())
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    /// A reproducible pseudo-random sequence in [-1, 1) (xorshift64*).
+    struct Rng(u64);
+    impl Rng {
+        fn next(&mut self) -> f64 {
+            self.0 ^= self.0 >> 12;
+            self.0 ^= self.0 << 25;
+            self.0 ^= self.0 >> 27;
+            let v = self.0.wrapping_mul(0x2545_f491_4f6c_dd1d);
+            (v >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+        }
+    }
+
+    #[test]
+    fn lu_gives_the_bits_of_nalgebra() {
+        // Random matrices of every size to 12 (pivoting on most columns), some with a
+        // dominant diagonal (no pivoting), some singular, with zeros and repeated
+        // magnitudes (ties of the pivot search): the same solution bits as
+        // `DMatrix::lu().solve()`, and singular where it says None.
+        let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
+        let mut pivots = Vec::new();
+        for case in 0..3000 {
+            let n = 1 + case % 12;
+            let mut a = DMatrix::from_fn(n, n, |_, _| rng.next());
+            match case % 5 {
+                1 => {
+                    for i in 0..n {
+                        a[(i, i)] += 4.0 * n as f64;
+                    }
+                }
+                2 => a.iter_mut().for_each(|v| *v = (*v * 4.0).round() / 2.0),
+                3 if n > 1 => {
+                    let c = a.column(0).clone_owned();
+                    a.set_column(n - 1, &(c * 2.0));
+                }
+                _ => {}
+            }
+            let b: Vec<f64> = (0..n).map(|_| rng.next() * 1e3).collect();
+            let want = a.clone().lu().solve(&DVector::from_column_slice(&b));
+            let mut lu = a.clone();
+            let mut x = b.clone();
+            lu_factor(lu.as_mut_slice(), n, &mut pivots);
+            let ok = lu_solve(lu.as_slice(), n, &pivots, &mut x);
+            match want {
+                Some(w) => {
+                    assert!(ok, "case {case}: nalgebra solved it");
+                    for (p, q) in w.iter().zip(&x) {
+                        assert_eq!(p.to_bits(), q.to_bits(), "case {case} (n = {n})");
+                    }
+                }
+                None => assert!(!ok, "case {case}: nalgebra found it singular"),
+            }
+        }
     }
 }

@@ -69,6 +69,7 @@ use msgs::{
     AeroLoads, ControlInputs, Payload, PayloadKind, RigidBodyState, StripLoads, StripMotion,
 };
 use serde::Deserialize;
+use std::cell::RefCell;
 use std::f64::consts::PI;
 use std::path::Path;
 
@@ -209,6 +210,75 @@ pub struct Wing {
     increment: Increment,
     strips: Vec<WingStrip>,
     store: Option<WingStore>,
+    work: RefCell<WingWork>,
+}
+
+/// Buffers reused from one evaluation to the next (a module is evaluated by one thread
+/// at a time), and the increment of the last evaluation of the loads with the bits of
+/// everything that evaluation read: both outputs come from one evaluation of the
+/// strips, and the second output is that evaluation's only when it is at the same
+/// inputs and states, bit for bit.
+#[derive(Debug, Clone, Default)]
+struct WingWork {
+    motions: Vec<StripInput>,
+    /// The loads of an increment evaluated on its own.
+    loads: Option<StripLoads>,
+    key: Vec<u64>,
+    probe: Vec<u64>,
+    increment: Option<AeroLoads>,
+}
+
+/// The bits of everything [`Wing::evaluate`] reads: the fields of the state and of the
+/// controls it uses, the strip motion and the lag states.
+fn key_into(
+    key: &mut Vec<u64>,
+    s: &RigidBodyState,
+    c: &ControlInputs,
+    m: Option<&StripMotion>,
+    x: &[f64],
+) {
+    key.clear();
+    key.extend(
+        [
+            s.h_m,
+            s.v_m_s,
+            s.alpha_rad,
+            s.beta_rad,
+            s.p_rad_s,
+            s.q_rad_s,
+            s.r_rad_s,
+            c.aileron_rad,
+            c.elevator_rad,
+            c.rudder_rad,
+        ]
+        .map(f64::to_bits),
+    );
+    match m {
+        Some(m) => {
+            for v in [
+                &m.plunge_m,
+                &m.plunge_rate_m_s,
+                &m.twist_rad,
+                &m.twist_rate_rad_s,
+            ] {
+                key.push(v.len() as u64);
+                key.extend(v.iter().map(|v| v.to_bits()));
+            }
+        }
+        None => key.push(u64::MAX),
+    }
+    key.extend(x.iter().map(|v| v.to_bits()));
+}
+
+fn empty_loads() -> StripLoads {
+    StripLoads {
+        lift_n: Vec::new(),
+        moment_n_m: Vec::new(),
+        lift_per_plunge_accel_kg: Vec::new(),
+        lift_per_twist_accel_kg_m: Vec::new(),
+        moment_per_plunge_accel_kg_m: Vec::new(),
+        moment_per_twist_accel_kg_m2: Vec::new(),
+    }
 }
 
 fn finite(name: &str, v: f64) -> Result<(), ModuleError> {
@@ -385,6 +455,7 @@ impl Wing {
             increment: p.increment,
             strips: out,
             store: p.tip_store,
+            work: RefCell::new(WingWork::default()),
         })
     }
 
@@ -408,51 +479,49 @@ impl Wing {
         s: &RigidBodyState,
         c: &ControlInputs,
         m: Option<&StripMotion>,
-    ) -> Result<Vec<StripInput>, ModuleError> {
+        out: &mut Vec<StripInput>,
+    ) -> Result<(), ModuleError> {
         let n = self.strips.len();
         if let Some(m) = m {
             crate::check_motion(m, n, "the wing")?;
         }
         let order = [Control::Aileron, Control::Elevator, Control::Rudder];
-        Ok(self
-            .strips
-            .iter()
-            .enumerate()
-            .map(|(i, w)| {
-                let [x, y, z] = w.r_body_m;
-                // Relative airspeed at the strip: u + q z - r y of the body's motion.
-                let u = s.v_m_s + s.q_rad_s * z - s.r_rad_s * y;
-                let mut flap = 0.0;
-                let mut cm = 0.0;
-                for (k, control) in order.iter().enumerate() {
-                    let d = control.of(c);
-                    flap += w.flap_alpha_per_control[k] * d;
-                    cm += w.flap_cm_per_control[k] * d;
-                }
-                let rigid = Motion {
-                    h_m: 0.0,
-                    // The strip's upward velocity from the body's rates: -(p y - q x).
-                    h_rate_m_s: -(s.p_rad_s * y - s.q_rad_s * x),
-                    theta_rad: s.alpha_rad - self.alpha_ref + flap,
-                    theta_rate_rad_s: s.q_rad_s,
-                };
-                let el = m
-                    .map(|m| Motion {
-                        h_m: m.plunge_m[i],
-                        h_rate_m_s: m.plunge_rate_m_s[i],
-                        theta_rad: m.twist_rad[i],
-                        theta_rate_rad_s: m.twist_rate_rad_s[i],
-                    })
-                    .unwrap_or_default();
-                StripInput {
-                    u_m_s: u.max(0.0),
-                    rigid,
-                    elastic: el,
-                    flap_cm: cm,
-                    flap_alpha_rad: flap,
-                }
-            })
-            .collect())
+        out.clear();
+        out.extend(self.strips.iter().enumerate().map(|(i, w)| {
+            let [x, y, z] = w.r_body_m;
+            // Relative airspeed at the strip: u + q z - r y of the body's motion.
+            let u = s.v_m_s + s.q_rad_s * z - s.r_rad_s * y;
+            let mut flap = 0.0;
+            let mut cm = 0.0;
+            for (k, control) in order.iter().enumerate() {
+                let d = control.of(c);
+                flap += w.flap_alpha_per_control[k] * d;
+                cm += w.flap_cm_per_control[k] * d;
+            }
+            let rigid = Motion {
+                h_m: 0.0,
+                // The strip's upward velocity from the body's rates: -(p y - q x).
+                h_rate_m_s: -(s.p_rad_s * y - s.q_rad_s * x),
+                theta_rad: s.alpha_rad - self.alpha_ref + flap,
+                theta_rate_rad_s: s.q_rad_s,
+            };
+            let el = m
+                .map(|m| Motion {
+                    h_m: m.plunge_m[i],
+                    h_rate_m_s: m.plunge_rate_m_s[i],
+                    theta_rad: m.twist_rad[i],
+                    theta_rate_rad_s: m.twist_rate_rad_s[i],
+                })
+                .unwrap_or_default();
+            StripInput {
+                u_m_s: u.max(0.0),
+                rigid,
+                elastic: el,
+                flap_cm: cm,
+                flap_alpha_rad: flap,
+            }
+        }));
+        Ok(())
     }
 
     fn inputs_of<'a>(
@@ -484,6 +553,22 @@ impl Wing {
         m: Option<&StripMotion>,
         x: &[f64],
     ) -> Result<(StripLoads, AeroLoads), ModuleError> {
+        let mut loads = empty_loads();
+        let inc = self.evaluate_into(s, c, m, x, &mut Vec::new(), &mut loads)?;
+        Ok((loads, inc))
+    }
+
+    /// [`Wing::evaluate`] into `out` (its vectors reused), with the strips' motions in
+    /// `ms` (left for the lag rates).
+    fn evaluate_into(
+        &self,
+        s: &RigidBodyState,
+        c: &ControlInputs,
+        m: Option<&StripMotion>,
+        x: &[f64],
+        ms: &mut Vec<StripInput>,
+        out: &mut StripLoads,
+    ) -> Result<AeroLoads, ModuleError> {
         let n = self.strips.len();
         let nl = self.model.lag_states();
         if x.len() != nl * n * self.lag_sets() {
@@ -495,18 +580,21 @@ impl Wing {
         }
         let air = self.atmosphere.at(s.h_m);
         let rho = air.density_kg_m3;
-        let ms = self.motions(s, c, m)?;
-        let mut out = StripLoads {
-            lift_n: Vec::with_capacity(n),
-            moment_n_m: Vec::with_capacity(n),
-            lift_per_plunge_accel_kg: Vec::with_capacity(n),
-            lift_per_twist_accel_kg_m: Vec::with_capacity(n),
-            moment_per_plunge_accel_kg_m: Vec::with_capacity(n),
-            moment_per_twist_accel_kg_m2: Vec::with_capacity(n),
-        };
+        self.motions(s, c, m, ms)?;
+        for v in [
+            &mut out.lift_n,
+            &mut out.moment_n_m,
+            &mut out.lift_per_plunge_accel_kg,
+            &mut out.lift_per_twist_accel_kg_m,
+            &mut out.moment_per_plunge_accel_kg_m,
+            &mut out.moment_per_twist_accel_kg_m2,
+        ] {
+            v.clear();
+            v.reserve(n);
+        }
         let mut force = [0.0; 3];
         let mut moment = [0.0; 3];
-        for (i, (w, m)) in self.strips.iter().zip(&ms).enumerate() {
+        for (i, (w, m)) in self.strips.iter().zip(ms.iter()).enumerate() {
             let (ui, rigid, el, cm) = (&m.u_m_s, &m.rigid, &m.elastic, &m.flap_cm);
             let total = add(rigid, el);
             let zt = &x[nl * i..nl * (i + 1)];
@@ -572,7 +660,82 @@ impl Wing {
             mach: s.v_m_s / air.speed_of_sound_m_s,
             qbar_pa: 0.5 * rho * s.v_m_s * s.v_m_s,
         };
-        Ok((out, increment))
+        Ok(increment)
+    }
+
+    /// The lag states' derivatives from the strips' motions `ms`.
+    fn lag_rates(&self, ms: &[StripInput], x: &[f64], dx: &mut [f64]) {
+        let nl = self.model.lag_states();
+        if nl == 0 {
+            return;
+        }
+        let n = self.strips.len();
+        for (i, (w, si)) in self.strips.iter().zip(ms).enumerate() {
+            let (ui, el) = (si.u_m_s, &si.elastic);
+            let total = add(&si.rigid, el);
+            let r = nl * i..nl * (i + 1);
+            theory::lag_rates(
+                self.model,
+                &w.section,
+                ui,
+                &total,
+                &x[r.clone()],
+                &mut dx[r],
+            );
+            if self.lag_sets() == 2 {
+                let r = nl * (n + i)..nl * (n + i + 1);
+                theory::lag_rates(self.model, &w.section, ui, el, &x[r.clone()], &mut dx[r]);
+            }
+        }
+    }
+
+    /// Runs `f` with the module's buffers (or fresh ones, should they be in use).
+    fn with_work<R>(&self, f: impl FnOnce(&mut WingWork) -> R) -> R {
+        match self.work.try_borrow_mut() {
+            Ok(mut w) => f(&mut w),
+            Err(_) => f(&mut WingWork::default()),
+        }
+    }
+
+    /// Output `port` into `out`: the loads (port 0, and the increment kept with the
+    /// bits it came from) or the increment (port 1: the kept one when the inputs and
+    /// the states are those it came from, else evaluated again).
+    fn output_in(
+        &self,
+        w: &mut WingWork,
+        port: usize,
+        x: &[f64],
+        u: &Inputs<'_>,
+        out: &mut Payload,
+    ) -> Result<(), ModuleError> {
+        let (s, c, m) = self.inputs_of(u)?;
+        if port == 0 {
+            w.increment = None;
+            if !matches!(out, Payload::StripLoads(_)) {
+                *out = empty_loads().into();
+            }
+            let Payload::StripLoads(loads) = out else {
+                return Err(ModuleError::new("the loads' buffer is not StripLoads"));
+            };
+            let inc = self.evaluate_into(s, c, m, x, &mut w.motions, loads)?;
+            key_into(&mut w.key, s, c, m, x);
+            w.increment = Some(inc);
+            return Ok(());
+        }
+        key_into(&mut w.probe, s, c, m, x);
+        let inc = match w.increment {
+            Some(inc) if w.probe == w.key => inc,
+            _ => {
+                w.increment = None;
+                let loads = w.loads.get_or_insert_with(empty_loads);
+                let inc = self.evaluate_into(s, c, m, x, &mut w.motions, loads)?;
+                std::mem::swap(&mut w.key, &mut w.probe);
+                w.increment = Some(inc);
+                inc
+            }
+        };
+        *out = inc.into();
+        Ok(())
     }
 }
 
@@ -621,14 +784,45 @@ impl Module for Wing {
     fn output(
         &self,
         port: usize,
+        ctx: &Ctx,
+        x: &[f64],
+        z: &[f64],
+        u: &Inputs<'_>,
+    ) -> Result<Payload, ModuleError> {
+        let mut y = Payload::Force1D(msgs::Force1D { force_n: 0.0 });
+        self.output_into(port, ctx, x, z, u, &mut y)?;
+        Ok(y)
+    }
+    fn output_into(
+        &self,
+        port: usize,
         _: &Ctx,
         x: &[f64],
         _: &[f64],
         u: &Inputs<'_>,
-    ) -> Result<Payload, ModuleError> {
-        let (s, c, m) = self.inputs_of(u)?;
-        let (loads, inc) = self.evaluate(s, c, m, x)?;
-        Ok(if port == 0 { loads.into() } else { inc.into() })
+        out: &mut Payload,
+    ) -> Result<(), ModuleError> {
+        self.with_work(|w| self.output_in(w, port, x, u, out))
+    }
+    /// The loads with the lag rates: one evaluation of the strips' motions for both.
+    fn output_and_derivatives_into(
+        &self,
+        port: usize,
+        _: &Ctx,
+        x: &[f64],
+        _: &[f64],
+        u: &Inputs<'_>,
+        out: &mut Payload,
+        dx: &mut [f64],
+    ) -> Result<bool, ModuleError> {
+        self.with_work(|w| {
+            self.output_in(w, port, x, u, out)?;
+            if port != 0 {
+                return Ok(false);
+            }
+            self.lag_rates(&w.motions, x, dx);
+            Ok(true)
+        })
     }
     fn derivatives(
         &self,
@@ -638,29 +832,14 @@ impl Module for Wing {
         u: &Inputs<'_>,
         dx: &mut [f64],
     ) -> Result<(), ModuleError> {
-        let nl = self.model.lag_states();
-        if nl == 0 {
+        if self.model.lag_states() == 0 {
             return Ok(());
         }
         let (s, c, m) = self.inputs_of(u)?;
-        let n = self.strips.len();
-        for (i, (w, si)) in self.strips.iter().zip(self.motions(s, c, m)?).enumerate() {
-            let (ui, el) = (si.u_m_s, &si.elastic);
-            let total = add(&si.rigid, el);
-            let r = nl * i..nl * (i + 1);
-            theory::lag_rates(
-                self.model,
-                &w.section,
-                ui,
-                &total,
-                &x[r.clone()],
-                &mut dx[r],
-            );
-            if self.lag_sets() == 2 {
-                let r = nl * (n + i)..nl * (n + i + 1);
-                theory::lag_rates(self.model, &w.section, ui, el, &x[r.clone()], &mut dx[r]);
-            }
-        }
-        Ok(())
+        self.with_work(|w| {
+            self.motions(s, c, m, &mut w.motions)?;
+            self.lag_rates(&w.motions, x, dx);
+            Ok(())
+        })
     }
 }
