@@ -20,6 +20,9 @@
 //!   (it ends, whatever the viewer does) or change its bytes.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
+#[path = "support/dist.rs"]
+mod dist;
+
 use asesim_tests::{bin, read_mcap, root, run_with_timeout, scratch, wait_timeout, Recording};
 use serde_json::Value;
 use std::collections::BTreeMap;
@@ -373,4 +376,69 @@ fn a_bad_or_busy_address_is_refused() {
         ran.stderr
     );
     drop(busy);
+}
+
+/// `asesim deploy --live --live-wait` (two "hosts" on this machine, the peer deployment
+/// of tests/deploy.rs with a join timeout of 1 s): the run waits for a viewer well past
+/// the deployment's join timeout, then runs when one subscribes, and records the same
+/// bytes as the same run in-process without a viewer.
+#[test]
+fn a_deployment_waits_for_its_viewer() {
+    install_npm();
+    let d = scratch("live-deploy");
+    let scen = dist::oscillator_variant(&d, "osc.toml", 5.0, &[]);
+    let run_id = "osc-deploy-peers";
+    let reference = d.join("ref.mcap");
+    dist::reference(&scen, run_id, &reference);
+    let out = d.join("run.mcap");
+    let text =
+        std::fs::read_to_string(root().join("configs/deploy/oscillator_peers_loopback.toml"))
+            .unwrap()
+            .replace("../scenarios/oscillator.toml", &scen.display().to_string())
+            .replace(
+                "recordings/osc-deploy-peers.mcap",
+                &out.display().to_string(),
+            )
+            .replace("17447", &free_port().to_string())
+            .replace(
+                "run_id = \"osc-deploy-peers\"\n",
+                "run_id = \"osc-deploy-peers\"\njoin_timeout_s = 1.0\n",
+            );
+    assert!(text.contains("join_timeout_s = 1.0"), "{text}");
+    let file = d.join("deploy.toml");
+    std::fs::write(&file, text).unwrap();
+    let f = file.display().to_string();
+    let port = free_port();
+    let live = format!("--live=127.0.0.1:{port}");
+    let deploy = |host: &str| {
+        let mut c = Command::new(bin("asesim"));
+        c.args(["deploy", &f, "--host", host, &live, "--live-wait"]);
+        c
+    };
+    let mut g = dist::Group::new(&d);
+    g.spawn("two", deploy("two"));
+    std::thread::sleep(Duration::from_millis(500));
+    g.spawn("one", deploy("one"));
+    // Four times the join timeout with no viewer: both hosts still waiting (the run
+    // alone takes well under a second).
+    std::thread::sleep(Duration::from_secs(4));
+    assert!(
+        g.running("one") && g.running("two"),
+        "the deployment did not wait for its viewer:\n{}",
+        g.all_stderr()
+    );
+    let seen_path = d.join("seen.json");
+    let client = viewer(port, &seen_path, false);
+    g.expect_success(Duration::from_secs(120));
+    finish_client(client);
+    check_seen_is_recording(
+        &read_seen(&seen_path),
+        &read_mcap(&out),
+        "asesim deploy --live-wait",
+        false,
+    );
+    assert!(
+        std::fs::read(&out).unwrap() == std::fs::read(&reference).unwrap(),
+        "the deployment watched live differs from the same run in-process without --live"
+    );
 }

@@ -316,13 +316,12 @@ pub struct DeployArgs {
     /// of the host that runs the recorder (they are written by default).
     #[arg(long)]
     no_foxglove: bool,
-    /// On the host that runs the recorder: serve the run live to Foxglove as it records
-    /// (`--live` on 127.0.0.1:8765, `--live=PORT` or `--live=HOST:PORT`; see
-    /// docs/foxglove.md "Watching a run live").
-    #[arg(long, value_name = "ADDR", num_args = 0..=1, require_equals = true,
-          default_missing_value = recorder::live::DEFAULT_ADDR,
-          value_parser = recorder::live::parse_addr)]
-    live: Option<std::net::SocketAddr>,
+    // `--live[=ADDR]` serves the run live to Foxglove from the host that runs the
+    // recorder; `--live-wait` (given on the clock's host too) starts the run once a
+    // viewer has subscribed: the recorder waits for it, and the clock for the recorder
+    // however long that takes (the deployment's join_timeout_s does not apply).
+    #[command(flatten)]
+    live: zbus::LiveArgs,
 }
 
 pub fn run(a: &DeployArgs) -> Result<()> {
@@ -406,7 +405,11 @@ pub fn run(a: &DeployArgs) -> Result<()> {
                     if let Some(x) = d.realtime {
                         c.args(["--realtime", &x.to_string()]);
                     }
-                    if let Some(x) = d.join_timeout_s {
+                    if a.live.live_wait {
+                        // The recorder joins once a viewer has come: however long that
+                        // takes (as `asesim run --live-wait`).
+                        c.args(["--join-timeout-s", "604800"]);
+                    } else if let Some(x) = d.join_timeout_s {
                         c.args(["--join-timeout-s", &x.to_string()]);
                     }
                     if let Some(x) = d.hang_timeout_s {
@@ -428,8 +431,11 @@ pub fn run(a: &DeployArgs) -> Result<()> {
                     if a.no_foxglove {
                         c.arg("--no-foxglove");
                     }
-                    if let Some(addr) = a.live {
+                    if let Some(addr) = a.live.live {
                         c.arg(format!("--live={addr}"));
+                        if a.live.live_wait {
+                            c.arg("--live-wait");
+                        }
                     }
                     c
                 }
