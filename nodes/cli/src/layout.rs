@@ -11,6 +11,10 @@
 //! `ElasticMotion`; the tip plunge and twist of each `StripMotion`; the first signals
 //! of each `FcsSignals` (labelled by their names); the first numbers of any other
 //! channel of a kind a user plots (mass states, forces, gusts, pilot commands).
+//!
+//! Each panel's title is written under both viewers' keys: `foxglovePanelTitle`
+//! (Foxglove) and `lichtblickPanelTitle` (Lichtblick renamed it; it shows "Plot", "3D"
+//! for a panel that has only the other).
 
 use anyhow::{Context, Result};
 use clap::Args;
@@ -26,6 +30,13 @@ const PLOTS_PER_COLUMN: usize = 5;
 /// Length of the drawn frame axes, m: Foxglove draws them 0.2 m per unit of
 /// `axisScale`; 5 m shows the body axes outside a fighter's 1.2 m fuselage.
 const AXIS_LENGTH_M: f64 = 5.0;
+
+/// `config` with the panel title `title` under Foxglove's and Lichtblick's keys.
+fn titled(mut config: Value, title: &str) -> Value {
+    config["foxglovePanelTitle"] = json!(title);
+    config["lichtblickPanelTitle"] = json!(title);
+    config
+}
 
 #[derive(Debug, Args)]
 pub struct LayoutArgs {
@@ -175,7 +186,7 @@ fn plot_panel(p: &Plot) -> Value {
             v
         })
         .collect();
-    json!({
+    let config = json!({
         "paths": paths,
         "showXAxisLabels": true,
         "showYAxisLabels": true,
@@ -185,8 +196,8 @@ fn plot_panel(p: &Plot) -> Value {
         "isSynced": true,
         "xAxisVal": "timestamp",
         "sidebarDimension": 240,
-        "foxglovePanelTitle": p.title,
-    })
+    });
+    titled(config, &p.title)
 }
 
 /// Panels `ids` stacked in a column, each the same height.
@@ -214,7 +225,7 @@ fn plot_columns(ids: &[String]) -> Value {
 
 fn three_d() -> Value {
     let hidden = json!({ "visible": false });
-    json!({
+    let config = json!({
         "cameraState": {
             "distance": 40, "perspective": true, "phi": 60, "thetaOffset": 135,
             "targetOffset": [0, 0, 0], "target": [0, 0, 0], "targetOrientation": [0, 0, 0, 1],
@@ -241,8 +252,11 @@ fn three_d() -> Value {
         },
         "publish": { "type": "point" },
         "imageMode": {},
-        "foxglovePanelTitle": "aircraft (elastic deformation x deform_scale, see the entity's metadata)"
-    })
+    });
+    titled(
+        config,
+        "aircraft (elastic deformation x deform_scale, see the entity's metadata)",
+    )
 }
 
 /// The layout of `rec`: only topics it has.
@@ -268,11 +282,13 @@ pub fn layout(rec: &mcaptools::Recording) -> Value {
     if has(recorder::foxglove::LOG_TOPIC) {
         by_id.insert(
             "RosOut!log".into(),
-            json!({
-                "searchTerms": [], "minLogLevel": 1, "nameFilter": {},
-                "topicToRender": recorder::foxglove::LOG_TOPIC,
-                "foxglovePanelTitle": "run log"
-            }),
+            titled(
+                json!({
+                    "searchTerms": [], "minLogLevel": 1, "nameFilter": {},
+                    "topicToRender": recorder::foxglove::LOG_TOPIC,
+                }),
+                "run log",
+            ),
         );
         left.push("RosOut!log".to_owned());
     }
