@@ -394,7 +394,11 @@ fn bench_variant(
         "critical path: {} one-way hops per stage, {} per step ({}); {} of the scenario's wires cross processes",
         cp.hops_per_stage,
         4 * cp.hops_per_stage,
-        cp.chain.join(" -> "),
+        if cp.hops_per_stage == 0 {
+            "no wire of a loop crosses processes".to_owned()
+        } else {
+            cp.chain.join(" -> ")
+        },
         cp.crossing.len()
     );
     let old = old_deliveries_per_step(&s, false);
@@ -441,7 +445,7 @@ fn bench_variant(
             step * 1e6,
             1.0 / step,
             step / inproc,
-            step / limit.max(1e-12),
+            ratio(step, limit),
             deliveries_per_step(r),
             cpu_per_step(r) * 1e6
         );
@@ -714,7 +718,7 @@ fn print_scale(rows: &[(usize, f64, CaseResult)]) {
             r.rtt_p50_s * 1e6,
             step * 1e6,
             step / first,
-            step / limit.max(1e-12),
+            ratio(step, limit),
             deliveries_per_step(r),
             cpu * 1e6,
             cpu / step
@@ -722,6 +726,17 @@ fn print_scale(rows: &[(usize, f64, CaseResult)]) {
     }
     println!("x first = step time / step time of the first --scale with the same placement, transport and recorder");
     println!("cpu/step = CPU time of every process per step / step time: the cpus the run kept busy (1 = one cpu's worth)");
+}
+
+/// Step time / the critical path at the speed of the wire; NaN (printed `NaN`) when no
+/// wire of a loop crosses processes (a limit of 0: the step is then bound by computing
+/// and by the wires no one waits on, compared with `x inproc`).
+fn ratio(step_s: f64, limit_s: f64) -> f64 {
+    if limit_s > 0.0 {
+        step_s / limit_s
+    } else {
+        f64::NAN
+    }
 }
 
 /// The `--zenoh-config` of the case being measured, for every session this process

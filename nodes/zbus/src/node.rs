@@ -146,6 +146,18 @@ pub fn run_nodes(
                 .collect(),
             info.outputs.iter().map(|o| o.name.clone()).collect(),
         );
+        let read_elsewhere = info
+            .outputs
+            .iter()
+            .map(|o| {
+                scenario.nodes.iter().any(|r| {
+                    !index.contains_key(r.config.name.as_str())
+                        && r.sources
+                            .iter()
+                            .any(|s| s.node == *name && s.port == o.name)
+                })
+            })
+            .collect();
         members.push(Member {
             part,
             pubs,
@@ -155,6 +167,7 @@ pub fn run_nodes(
             reported: false,
             records,
             batch: RecordBatchWriter::new(),
+            read_elsewhere,
         });
     }
     for (mi, name) in nodes.iter().enumerate() {
@@ -201,6 +214,7 @@ pub fn run_nodes(
         record_stages: scenario.file.record.stages,
         batch_steps,
         batch_buf: Vec::new(),
+        scratch: Vec::new(),
     }));
 
     for p in &providers {
@@ -314,6 +328,9 @@ struct Member {
     /// filled.
     records: SealedPublisher,
     batch: RecordBatchWriter,
+    /// read_elsewhere[output]: a node of another process reads it (else only this
+    /// process's members and the recorder's batches take it: no put on zenoh).
+    read_elsewhere: Vec<bool>,
 }
 
 /// The process's counts, for [`HopFigures`].
@@ -349,6 +366,8 @@ struct Core {
     batch_steps: u64,
     /// Scratch: a record batch's envelope.
     batch_buf: Vec<u8>,
+    /// Scratch: the envelope of an output that goes into the record batch only.
+    scratch: Vec<u8>,
 }
 
 /// A record batch is sent before it would pass this many bytes: well inside one of
@@ -575,6 +594,21 @@ impl Core {
             if full {
                 self.flush_records(member)?;
             }
+        }
+        // Nobody outside takes this key (its readers are members here and the recorder
+        // has it in the batch, or no one reads it): encoded for the batch only. A
+        // recorder without batches (ASESIM_RECORD_BATCH_STEPS=0) subscribes to stage 1
+        // (every stage with `[record] stages`).
+        let recorder_keys = self.batch_steps == 0 && (o.stage == 1 || self.record_stages);
+        if !self.members[member].read_elsewhere[o.port] && !recorder_keys {
+            if recorded {
+                let m = &mut self.members[member];
+                let port = &m.part.outputs()[o.port].name;
+                self.scratch.clear();
+                encode_into(&self.run, o.step, o.stage, &o.payload, &mut self.scratch);
+                m.batch.push(port, o.step, &self.scratch);
+            }
+            return Ok(t.elapsed());
         }
         let m = &mut self.members[member];
         let Some(p) = m
