@@ -101,7 +101,11 @@ fn main() {
     if a + r != 0 {
         failed += 1;
     }
-    for name in ["oscillator", "f16_level"] {
+    // The complete model (6-DOF, tables, engine, 32 Jones strips, 10 modes, the full
+    // FCS) and the missiles-on check case: their strip, elastic and FCS modules write
+    // into the runner's buffers and keep their own (issue 14 items 1-2).
+    let checked = ["oscillator", "f16_level", "f16_missiles_on", "f16_complete"];
+    for name in checked {
         let (a, r) = in_process(name);
         println!("in-process {name}, {COUNTED} steps: {a} allocations, {r} reallocations");
         if a + r != 0 {
@@ -109,7 +113,7 @@ fn main() {
         }
     }
     // Reported, not checked: models whose payloads or internals still allocate.
-    for name in ["f16_missiles_on", "f16_complete", "goland_flutter"] {
+    for name in ["goland_flutter"] {
         let (a, r) = in_process(name);
         println!("in-process {name} (reported only), {COUNTED} steps: {a} allocations, {r} reallocations");
     }
@@ -117,5 +121,5 @@ fn main() {
         println!("0 passed, {failed} failed");
         std::process::exit(1);
     }
-    println!("3 passed, 0 failed");
+    println!("{} passed, 0 failed", checked.len() + 1);
 }

@@ -7,7 +7,7 @@ use crate::modal::{Attachment, ModalData, ModeSelection};
 use lockstep::scenario::params;
 use lockstep::{ConfigError, Ctx, InputSpec, Inputs, Module, ModuleError, NodeConfig, OutputSpec};
 use msgs::{ElasticAcceleration, ElasticMotion, Payload, PayloadKind, StripLoads, StripMotion};
-use nalgebra::{DMatrix, DVector, DVectorView};
+use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 use std::cell::RefCell;
 use std::path::{Path, PathBuf};
@@ -216,6 +216,46 @@ impl Work {
             m_eff: DMatrix::zeros(n, n),
             rhs: Vec::with_capacity(n),
             pivots: Vec::with_capacity(n),
+        }
+    }
+}
+
+/// The dot product of `a` and `b` as nalgebra's `dot` (0.33) computes it for vectors of
+/// a dynamic length, bit for bit: eight running sums over the entries by their index
+/// modulo 8, added pairwise (0 + 4, 1 + 5, 2 + 6, 3 + 7) into the result, then the
+/// entries past the last multiple of 8 in order.
+#[inline]
+fn dot8(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 8];
+    let (ac, bc) = (a.chunks_exact(8), b.chunks_exact(8));
+    let (ar, br) = (ac.remainder(), bc.remainder());
+    for (x, y) in ac.zip(bc) {
+        for k in 0..8 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let mut res = 0.0;
+    res += acc[0] + acc[4];
+    res += acc[1] + acc[5];
+    res += acc[2] + acc[6];
+    res += acc[3] + acc[7];
+    for (x, y) in ar.iter().zip(br) {
+        res += x * y;
+    }
+    res
+}
+
+/// `out = p^T x` for the column-major `p` (rows x n) and `x` (rows x m): the bits of
+/// nalgebra's `p.tr_mul(&x)` (each entry is [`dot8`] of two columns), `out` n x m.
+fn tr_mul_into(p: &[f64], x: &[f64], rows: usize, out: &mut [f64]) {
+    if rows == 0 {
+        out.iter_mut().for_each(|v| *v = 0.0);
+        return;
+    }
+    let n = p.len() / rows;
+    for (j, xc) in x.chunks_exact(rows).enumerate() {
+        for (i, pc) in p.chunks_exact(rows).enumerate() {
+            out[i + j * n] = dot8(pc, xc);
         }
     }
 }
@@ -590,17 +630,25 @@ impl Elastic {
         }
         // G = Phi^T P (Eq. 26): work of lift on plunge (both up) and moment on twist
         // (both nose up). The apparent-mass part, linear in (h'', theta'') = Phi q'',
-        // goes to the left: (M - Phi^T A Phi) q'' = G0 - C q' - K q. The products are
-        // nalgebra's (`tr_mul_to`, the arithmetic of `tr_mul`) into kept buffers.
+        // goes to the left: (M - Phi^T A Phi) q'' = G0 - C q' - K q. The products have
+        // the arithmetic of nalgebra's `tr_mul` (checked in the tests), into kept buffers.
         let (ph, pt) = (&self.phi_h, &self.phi_t);
-        ph.tr_mul_to(&DVectorView::from_slice(&l.lift_n, ns), &mut w.g_lift);
-        pt.tr_mul_to(&DVectorView::from_slice(&l.moment_n_m, ns), &mut w.g_moment);
+        tr_mul_into(ph.as_slice(), &l.lift_n, ns, w.g_lift.as_mut_slice());
+        tr_mul_into(pt.as_slice(), &l.moment_n_m, ns, w.g_moment.as_mut_slice());
         // Per strip (lift, moment) = A (h'', theta''): Phi^T A Phi by two products.
         let rows = |x: &mut DMatrix<f64>, a: &[f64], b: &[f64]| {
-            let (phs, pts) = (ph.as_slice(), pt.as_slice());
-            for (k, v) in x.as_mut_slice().iter_mut().enumerate() {
-                let s = k % ns;
-                *v = a[s] * phs[k] + b[s] * pts[k];
+            if ns == 0 {
+                return;
+            }
+            let cols = x
+                .as_mut_slice()
+                .chunks_exact_mut(ns)
+                .zip(ph.as_slice().chunks_exact(ns))
+                .zip(pt.as_slice().chunks_exact(ns));
+            for ((xc, hc), tc) in cols {
+                for ((((v, h), t), a), b) in xc.iter_mut().zip(hc).zip(tc).zip(a).zip(b) {
+                    *v = a * h + b * t;
+                }
             }
         };
         rows(
@@ -613,8 +661,8 @@ impl Elastic {
             &l.moment_per_plunge_accel_kg_m,
             &l.moment_per_twist_accel_kg_m2,
         );
-        ph.tr_mul_to(&w.xh, &mut w.a_h);
-        pt.tr_mul_to(&w.xt, &mut w.a_t);
+        tr_mul_into(ph.as_slice(), w.xh.as_slice(), ns, w.a_h.as_mut_slice());
+        tr_mul_into(pt.as_slice(), w.xt.as_slice(), ns, w.a_t.as_mut_slice());
         for ((m, a), b) in w
             .m_eff
             .as_mut_slice()
@@ -678,6 +726,24 @@ impl Elastic {
 /// The sum of the products, in order (the outputs' projection on the shapes).
 fn dot(r: &[f64], v: &[f64]) -> f64 {
     r.iter().zip(v).map(|(a, b)| a * b).sum::<f64>()
+}
+
+/// `K` sums [`dot`] `(rows[k], vs[k])` side by side: each the same additions in the same
+/// order from the same start as `Iterator::sum` (the bits of `dot`), the `K` chains
+/// interleaved so that one does not wait for another's additions.
+fn dots<const K: usize>(rows: [&[f64]; K], vs: [&[f64]; K]) -> [f64; K] {
+    let len = rows[0].len();
+    if (0..K).any(|k| rows[k].len() != len || vs[k].len() != len) {
+        return std::array::from_fn(|k| dot(rows[k], vs[k]));
+    }
+    let start: f64 = std::iter::empty::<f64>().sum();
+    let mut acc = [start; K];
+    for i in 0..len {
+        for k in 0..K {
+            acc[k] += rows[k][i] * vs[k][i];
+        }
+    }
+    acc
 }
 
 /// `v` holding exactly the items of `it`, its storage reused.
@@ -779,16 +845,21 @@ impl Module for Elastic {
                     .into();
                 }
                 if let Payload::StripMotion(m) = out {
-                    refill(&mut m.plunge_m, pr.strip_plunge.iter().map(|r| dot(r, q)));
-                    refill(
+                    for v in [
+                        &mut m.plunge_m,
                         &mut m.plunge_rate_m_s,
-                        pr.strip_plunge.iter().map(|r| dot(r, qd)),
-                    );
-                    refill(&mut m.twist_rad, pr.strip_twist.iter().map(|r| dot(r, q)));
-                    refill(
+                        &mut m.twist_rad,
                         &mut m.twist_rate_rad_s,
-                        pr.strip_twist.iter().map(|r| dot(r, qd)),
-                    );
+                    ] {
+                        v.clear();
+                    }
+                    for (h, t) in pr.strip_plunge.iter().zip(&pr.strip_twist) {
+                        let d = dots([h, h, t, t], [q, qd, q, qd]);
+                        m.plunge_m.push(d[0]);
+                        m.plunge_rate_m_s.push(d[1]);
+                        m.twist_rad.push(d[2]);
+                        m.twist_rate_rad_s.push(d[3]);
+                    }
                 }
             }
             Port::Sensors | Port::Grids => {
@@ -853,6 +924,53 @@ mod tests {
             self.0 ^= self.0 >> 27;
             let v = self.0.wrapping_mul(0x2545_f491_4f6c_dd1d);
             (v >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+        }
+    }
+
+    #[test]
+    fn side_by_side_sums_give_the_bits_of_one_sum() {
+        // Including -0.0 products (the start of the sum matters) and mismatched lengths.
+        let mut rng = Rng(7);
+        for len in 0..25 {
+            let mut a: Vec<Vec<f64>> = (0..4)
+                .map(|_| (0..len).map(|_| rng.next() * 1e6).collect())
+                .collect();
+            let b: Vec<f64> = (0..len).map(|_| rng.next()).collect();
+            if len > 2 {
+                a[1].iter_mut().for_each(|v| *v = -0.0);
+                a[3].pop();
+            }
+            let d = dots([&a[0], &a[1], &a[2], &a[3]], [&b, &b, &b, &b]);
+            for k in 0..4 {
+                assert_eq!(
+                    d[k].to_bits(),
+                    dot(&a[k], &b).to_bits(),
+                    "len {len}, row {k}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn products_give_the_bits_of_nalgebra() {
+        // p^T x of every shape to 40 rows (remainders of 0..7 past the eights), with
+        // magnitudes that make the order of the sums matter: nalgebra's tr_mul bits.
+        let mut rng = Rng(0x2545_f491_4f6c_dd1d);
+        for rows in 0..41 {
+            for (n, m) in [(1, 1), (3, 2), (10, 10), (10, 1), (7, 12)] {
+                let p = DMatrix::from_fn(rows, n, |_, _| {
+                    rng.next() * 10f64.powi((rng.next() * 8.0) as i32)
+                });
+                let x = DMatrix::from_fn(rows, m, |_, _| {
+                    rng.next() * 10f64.powi((rng.next() * 8.0) as i32)
+                });
+                let want = p.tr_mul(&x);
+                let mut got = vec![f64::NAN; n * m];
+                tr_mul_into(p.as_slice(), x.as_slice(), rows, &mut got);
+                for (a, b) in want.as_slice().iter().zip(&got) {
+                    assert_eq!(a.to_bits(), b.to_bits(), "{rows} rows, {n} x {m}");
+                }
+            }
         }
     }
 
