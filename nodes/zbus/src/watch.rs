@@ -148,10 +148,11 @@ pub fn diagnose_stall(heard: &[Heard<'_>], for_s: f64) -> String {
     )
 }
 
-/// The stage before `at`.
+/// The stage before `at` (none before the first, nor before stage 0: a participant's
+/// position before it has computed anything).
 fn prev(at: (u64, u8)) -> Option<(u64, u8)> {
     match at {
-        (0, 1) => None,
+        (_, 0) | (0, 1) => None,
         (s, 1) => Some((s - 1, 4)),
         (s, k) => Some((s, k - 1)),
     }
@@ -301,6 +302,32 @@ mod tests {
         let d = diagnose_stall(&h, 1.5);
         assert!(
             d.contains("'mass_a' waits at step 7 stage 2 for input coupling/force_on_a, which 'coupling' has sent"),
+            "{d}"
+        );
+    }
+
+    #[test]
+    fn a_node_silent_before_its_first_stage_names_no_stage_before_it() {
+        // The only heartbeats of aero and rigid (one process) came before they computed
+        // anything (step 0, stage 0); the pilot ran ahead. The stage before 0 is none
+        // (it wrapped round to "every input of step 0 stage 255 had been sent").
+        let a = ws("aero", 0, 0, 0, &[]);
+        let r = ws("rigid", 0, 0, 0, &[]);
+        let p = ws("pilot", 2049, 1, 0, &[]);
+        let h = [
+            running("aero", &a),
+            running("rigid", &r),
+            running("pilot", &p),
+        ];
+        let inputs = [
+            ("rigid".to_owned(), "state".to_owned()),
+            ("pilot".to_owned(), "commands".to_owned()),
+        ];
+        let outputs = [("loads".to_owned(), vec![0])];
+        let d = diagnose_silence("aero", &inputs, &outputs, &h);
+        assert!(!d.contains("255"), "{d}");
+        assert!(
+            d.contains("it was waiting at step 0 stage 0 for rigid/state"),
             "{d}"
         );
     }
