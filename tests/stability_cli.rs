@@ -363,10 +363,15 @@ fn distributed_sweep_identifies_the_same_damping_as_in_process() {
     // The runs are byte-identical by design (distributed == in-process), and the damping
     // of both comes from one identification of the same samples: equal to 1e-12.
     // --tol 0.5 stops the bisection at once (the grid's bracket is narrower), so only
-    // the 3 grid points run.
+    // the 3 grid points run. Also with both nodes of each point in one process
+    // (`--colocate`): the same bits again.
     let d = scratch("sweep_distributed");
     let mut csvs = Vec::new();
-    for (name, extra) in [("inproc", &[][..]), ("dist", &["--distributed"][..])] {
+    for (name, extra) in [
+        ("inproc", &[][..]),
+        ("dist", &["--distributed"][..]),
+        ("grouped", &["--distributed", "--colocate", "wing,aero"][..]),
+    ] {
         let out = d.join(name);
         let mut args = vec![
             "sweep",
@@ -386,20 +391,25 @@ fn distributed_sweep_identifies_the_same_damping_as_in_process() {
         eprintln!("{name}: {}", r.stdout);
         csvs.push(std::fs::read_to_string(out.with_extension("csv")).unwrap());
     }
-    let (a, b) = (ident_damping(&csvs[0]), ident_damping(&csvs[1]));
+    let a = ident_damping(&csvs[0]);
     assert_eq!(a.len(), 3);
-    assert_eq!(a.len(), b.len());
-    for ((va, za), (vb, zb)) in a.iter().zip(&b) {
-        assert_eq!(va, vb);
-        assert!((za - zb).abs() <= 1e-12, "at {va}: {za} vs {zb}");
+    for other in &csvs[1..] {
+        let b = ident_damping(other);
+        assert_eq!(a.len(), b.len());
+        for ((va, za), (vb, zb)) in a.iter().zip(&b) {
+            assert_eq!(va, vb);
+            assert!((za - zb).abs() <= 1e-12, "at {va}: {za} vs {zb}");
+        }
     }
     // One recording per point, distinct run ids; the points' scenario files removed.
-    let runs: Vec<_> = std::fs::read_dir(d.join("dist_runs"))
-        .unwrap()
-        .filter_map(|e| e.ok())
-        .filter(|e| e.path().extension().is_some_and(|x| x == "mcap"))
-        .collect();
-    assert_eq!(runs.len(), 3);
+    for runs_dir in ["dist_runs", "grouped_runs"] {
+        let runs: Vec<_> = std::fs::read_dir(d.join(runs_dir))
+            .unwrap()
+            .filter_map(|e| e.ok())
+            .filter(|e| e.path().extension().is_some_and(|x| x == "mcap"))
+            .collect();
+        assert_eq!(runs.len(), 3, "{runs_dir}");
+    }
     let left: Vec<_> = std::fs::read_dir(root().join("configs/scenarios"))
         .unwrap()
         .filter_map(|e| e.ok())

@@ -61,6 +61,12 @@ pub struct SweepArgs {
     /// confined to it. See docs/distributed.md, "CPU placement".
     #[arg(long, value_name = "LIST|auto|none")]
     pub cpus: Option<crate::placement::Cpus>,
+    /// With --distributed: run these nodes of each point in one process (repeatable,
+    /// `a,b,c` each; as `asesim run --colocate`): a point's exchanges inside a group cost
+    /// no hop, so a point whose nodes all share one group runs at about its in-process
+    /// speed plus the start of its processes. The recordings are the same bits.
+    #[arg(long, value_name = "NODE,NODE...", requires = "distributed")]
+    pub colocate: Vec<String>,
     /// With --distributed: the folder for the points' recordings (default: next to
     /// --out, in PREFIX_runs/); they are kept.
     #[arg(long, value_name = "DIR")]
@@ -94,6 +100,7 @@ const SWEEP_EXAMPLES: &str = "\
 Examples:
   asesim sweep configs/scenarios/typical_section_flutter.toml --vary aero.params.speed_m_s=1.8..2.6:5
   asesim sweep configs/scenarios/typical_section_flutter.toml --vary aero.params.speed_m_s=1.8..2.6:3 --distributed
+  asesim sweep configs/scenarios/typical_section_flutter.toml --vary aero.params.speed_m_s=1.8..2.6:3 --distributed --colocate wing,aero
   # On a cluster: write the points, run them (Slurm or GNU parallel), collect.
   asesim sweep configs/scenarios/typical_section_flutter.toml --vary aero.params.speed_m_s=1.8..2.6:5 \\
       --channel '/wing/strips:twist_rad[0]' --threads 4 --emit /tmp/ts_sweep
@@ -152,7 +159,16 @@ pub fn run(a: &SweepArgs) -> Result<()> {
         std::fs::create_dir_all(&dir)?;
         let placement = Placement::new(&a.cpus.clone().unwrap_or_default(), opts.jobs, "--cpus")?;
         println!("{}", placement.describe());
-        opts.runner = Some(std::sync::Arc::new(DistributedRunner::new(dir, placement)));
+        let colocate = if a.colocate.is_empty() {
+            Vec::new()
+        } else {
+            let s = Scenario::load(scenario, asesim_nodes::DISCIPLINES)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", scenario.display()))?;
+            crate::launch::parse_colocate(&s, &a.colocate)?
+        };
+        opts.runner = Some(std::sync::Arc::new(DistributedRunner::new(
+            dir, placement, colocate,
+        )));
     }
     let t = std::time::Instant::now();
     // A progress display (hidden when stderr is not a terminal): points run so far,
@@ -290,14 +306,17 @@ pub struct DistributedRunner {
     next: AtomicUsize,
     /// Points running at once each take a free slot, and the slot its cpus.
     placement: Placement,
+    /// Nodes run together in one process (`--colocate`).
+    colocate: Vec<Vec<String>>,
 }
 
 impl DistributedRunner {
-    pub fn new(dir: PathBuf, placement: Placement) -> Self {
+    pub fn new(dir: PathBuf, placement: Placement, colocate: Vec<Vec<String>>) -> Self {
         Self {
             dir,
             next: AtomicUsize::new(0),
             placement,
+            colocate,
         }
     }
 }
@@ -353,7 +372,7 @@ impl stability::sweep::PointRunner for DistributedRunner {
             foxglove: false,
             plan: self.placement.plan(slot.index),
             placement: String::new(),
-            colocate: Vec::new(),
+            colocate: self.colocate.clone(),
         };
         crate::launch::distributed(&l).map_err(|e| err(format!("{e:#}")))?;
         drop(slot);
