@@ -231,7 +231,7 @@ pub fn run_nodes(
     let mut routes: Vec<(Vec<(usize, usize)>, String)> = Vec::new();
     for ((node, port), route) in external {
         let what = format!("message on {node}/{port}");
-        let callback: Arc<dyn Fn(&[u8], &zenoh::sample::Sample) + Send + Sync> = if on_main_thread {
+        let callback: Arc<DataCallback> = if on_main_thread {
             let input = routes.len();
             routes.push((route, what));
             let tx = ep.sender();
@@ -394,6 +394,9 @@ fn record_batch_steps() -> Result<u64> {
         },
     }
 }
+
+/// What a data subscription calls with each message (its bytes, opened) and sample.
+type DataCallback = dyn Fn(&[u8], &zenoh::sample::Sample) + Send + Sync;
 
 /// The send time a message carries in its attachment (`--hop-timing`).
 fn sent_ns(s: &zenoh::sample::Sample) -> Option<u64> {
