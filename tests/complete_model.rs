@@ -135,14 +135,7 @@ fn complete_model_grouped_four_ways_equals_in_process() {
 /// computes ahead and its wire to the flight-control law is on no chain.
 #[test]
 fn critical_path_counts_only_wires_between_processes() {
-    let load = |n: &str| {
-        lockstep::Scenario::load(
-            &root().join("configs/scenarios").join(n),
-            asesim_nodes::DISCIPLINES,
-        )
-        .unwrap()
-    };
-    let s = load("oscillator.toml");
+    let s = shipped("oscillator.toml");
     let one = s.critical_path(&|n| n.to_owned());
     assert_eq!((one.hops_per_stage, s.hops_per_stage), (2, 2));
     assert_eq!(one.crossing.len(), 4, "{:?}", one.crossing);
@@ -160,7 +153,7 @@ fn critical_path_counts_only_wires_between_processes() {
     );
     let all = s.critical_path(&|_| "all".into());
     assert_eq!((all.hops_per_stage, all.crossing.len()), (0, 0));
-    let c = load("f16_complete.toml");
+    let c = shipped("f16_complete.toml");
     let cp = c.critical_path(&|n| {
         if n == "pilot" {
             "p".into()
@@ -183,25 +176,27 @@ fn critical_path_counts_only_wires_between_processes() {
 /// control law alone sit in loops through the others.
 #[test]
 fn feedback_through_other_processes_by_hand() {
-    let load = |n: &str| {
-        lockstep::Scenario::load(
-            &root().join("configs/scenarios").join(n),
-            asesim_nodes::DISCIPLINES,
-        )
-        .unwrap()
-    };
     let names = |g: &[&str]| g.iter().map(|n| (*n).to_owned()).collect::<Vec<_>>();
-    let s = load("oscillator.toml");
+    let s = shipped("oscillator.toml");
     for n in ["mass_a", "mass_b", "coupling"] {
         assert!(s.feeds_back(&names(&[n])), "{n}");
     }
     assert!(s.feeds_back(&names(&["mass_a", "coupling"])));
     assert!(!s.feeds_back(&names(&["mass_a", "mass_b", "coupling"])));
-    let c = load("f16_complete.toml");
+    let c = shipped("f16_complete.toml");
     assert!(!c.feeds_back(&names(&["pilot"])));
     assert!(!c.feeds_back(&names(&["rigid", "aero", "engine", "wing", "fcs", "modes"])));
     for n in ["modes", "fcs", "rigid", "wing"] {
         assert!(c.feeds_back(&names(&[n])), "{n}");
     }
     assert!(c.feeds_back(&names(&["rigid", "aero", "engine", "wing", "fcs", "pilot"])));
+}
+
+/// A shipped scenario, loaded and checked.
+fn shipped(name: &str) -> lockstep::Scenario {
+    lockstep::Scenario::load(
+        &root().join("configs/scenarios").join(name),
+        asesim_nodes::DISCIPLINES,
+    )
+    .unwrap()
 }
