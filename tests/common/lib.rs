@@ -38,12 +38,40 @@ pub fn bin(name: &str) -> PathBuf {
     bin_dir().join(name)
 }
 
-/// A fresh scratch folder for one test.
+/// A fresh scratch folder for one test. The first call of a test process also removes
+/// the scratch folders of test processes that have ended (`asesim-test-{pid}-*` whose
+/// pid is gone), so that runs do not pile up in the temporary folder while the folders
+/// of the last run stay to be looked at.
 pub fn scratch(name: &str) -> PathBuf {
+    static SWEPT: std::sync::Once = std::sync::Once::new();
+    SWEPT.call_once(remove_ended_scratch);
     let d = std::env::temp_dir().join(format!("asesim-test-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
+}
+
+/// Removes `asesim-test-{pid}-*` folders of processes that no longer run (Linux: no
+/// /proc/{pid}; elsewhere nothing is removed).
+fn remove_ended_scratch() {
+    if !Path::new("/proc/self").exists() {
+        return;
+    }
+    let Ok(entries) = std::fs::read_dir(std::env::temp_dir()) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name();
+        let Some(rest) = name.to_str().and_then(|n| n.strip_prefix("asesim-test-")) else {
+            continue;
+        };
+        let Some(pid) = rest.split('-').next().filter(|p| p.parse::<u32>().is_ok()) else {
+            continue;
+        };
+        if !Path::new("/proc").join(pid).exists() {
+            let _ = std::fs::remove_dir_all(e.path());
+        }
+    }
 }
 
 /// Output of a finished command.
