@@ -855,23 +855,26 @@ impl FcsModule {
                 m.read[p] = true;
             }
         }
+        // The signals and the flags as local slices: the gathers below need not reload
+        // them from the memo after each write.
+        let (sig, done) = (m.sig.as_mut_slice(), m.done.as_mut_slice());
         for &b in blocks {
-            if m.done[b] {
+            if done[b] {
                 continue;
             }
             // As `eval` does for a block of no sampled part.
             let bl = &self.blocks[b];
             scratch.clear();
-            scratch.extend(bl.inputs.iter().map(|&s| m.sig[s]));
+            scratch.extend(bl.inputs.iter().map(|&s| sig[s]));
             let nx = bl.kind.n_states();
             let nz = bl.kind.n_discrete();
-            m.sig[b] = bl.kind.output(
+            sig[b] = bl.kind.output(
                 ctx,
                 &x[bl.x_off..bl.x_off + nx],
                 &z[bl.z_off..bl.z_off + nz],
                 scratch,
             );
-            m.done[b] = true;
+            done[b] = true;
         }
         m.valid = true;
         Ok(())
