@@ -102,20 +102,22 @@ fn main() {
         failed += 1;
     }
     // The complete model (6-DOF, tables, engine, 32 Jones strips, 10 modes, the full
-    // FCS) and the missiles-on check case: their strip, elastic and FCS modules write
-    // into the runner's buffers and keep their own (issue 14 items 1-2).
-    let checked = ["oscillator", "f16_level", "f16_missiles_on", "f16_complete"];
+    // FCS), the missiles-on check case and the Goland wing (strip module): their strip,
+    // elastic and FCS modules write into the runner's buffers and keep their own
+    // (issue 14 items 1-2).
+    let checked = [
+        "oscillator",
+        "f16_level",
+        "f16_missiles_on",
+        "f16_complete",
+        "goland_flutter",
+    ];
     for name in checked {
         let (a, r) = in_process(name);
         println!("in-process {name}, {COUNTED} steps: {a} allocations, {r} reallocations");
         if a + r != 0 {
             failed += 1;
         }
-    }
-    // Reported, not checked: models whose payloads or internals still allocate.
-    for name in ["goland_flutter"] {
-        let (a, r) = in_process(name);
-        println!("in-process {name} (reported only), {COUNTED} steps: {a} allocations, {r} reallocations");
     }
     if failed > 0 {
         println!("0 passed, {failed} failed");

@@ -429,17 +429,14 @@ impl StripAero {
         self.store
     }
 
-    fn motion_of(&self, m: &StripMotion) -> Result<Vec<Motion>, ModuleError> {
-        let n = self.sections.len();
-        check_motion(m, n, "this module")?;
-        Ok((0..n)
-            .map(|i| Motion {
-                h_m: m.plunge_m[i],
-                h_rate_m_s: m.plunge_rate_m_s[i],
-                theta_rad: m.twist_rad[i],
-                theta_rate_rad_s: m.twist_rate_rad_s[i],
-            })
-            .collect())
+    /// Strip `i`'s motion (after [`check_motion`]).
+    fn motion_at(m: &StripMotion, i: usize) -> Motion {
+        Motion {
+            h_m: m.plunge_m[i],
+            h_rate_m_s: m.plunge_rate_m_s[i],
+            theta_rad: m.twist_rad[i],
+            theta_rate_rad_s: m.twist_rate_rad_s[i],
+        }
     }
 
     /// The loads for a given motion and lag states (`z`: two per strip for the Jones
@@ -462,25 +459,48 @@ impl StripAero {
     }
 
     fn loads_of(&self, motion: &StripMotion, z: &[f64]) -> Result<StripLoads, ModuleError> {
-        let ms = self.motion_of(motion)?;
+        let mut out = StripLoads {
+            lift_n: Vec::new(),
+            moment_n_m: Vec::new(),
+            lift_per_plunge_accel_kg: Vec::new(),
+            lift_per_twist_accel_kg_m: Vec::new(),
+            moment_per_plunge_accel_kg_m: Vec::new(),
+            moment_per_twist_accel_kg_m2: Vec::new(),
+        };
+        self.loads_into(motion, z, &mut out)?;
+        Ok(out)
+    }
+
+    /// [`StripAero::loads_of`] into `out` (its vectors reused).
+    fn loads_into(
+        &self,
+        motion: &StripMotion,
+        z: &[f64],
+        out: &mut StripLoads,
+    ) -> Result<(), ModuleError> {
+        let n = self.sections.len();
+        check_motion(motion, n, "this module")?;
         let nl = self.model.lag_states();
-        if z.len() != nl * self.sections.len() {
+        if z.len() != nl * n {
             return Err(ModuleError::new(format!(
                 "{} lag states given, {} expected",
                 z.len(),
-                nl * self.sections.len()
+                nl * n
             )));
         }
-        let n = self.sections.len();
-        let mut out = StripLoads {
-            lift_n: Vec::with_capacity(n),
-            moment_n_m: Vec::with_capacity(n),
-            lift_per_plunge_accel_kg: Vec::with_capacity(n),
-            lift_per_twist_accel_kg_m: Vec::with_capacity(n),
-            moment_per_plunge_accel_kg_m: Vec::with_capacity(n),
-            moment_per_twist_accel_kg_m2: Vec::with_capacity(n),
-        };
-        for (i, (s, m)) in self.sections.iter().zip(&ms).enumerate() {
+        for v in [
+            &mut out.lift_n,
+            &mut out.moment_n_m,
+            &mut out.lift_per_plunge_accel_kg,
+            &mut out.lift_per_twist_accel_kg_m,
+            &mut out.moment_per_plunge_accel_kg_m,
+            &mut out.moment_per_twist_accel_kg_m2,
+        ] {
+            v.clear();
+            v.reserve(n);
+        }
+        for (i, s) in self.sections.iter().enumerate() {
+            let m = &Self::motion_at(motion, i);
             let l = theory::loads(self.model, s, self.rho, self.u, m, &z[nl * i..nl * (i + 1)]);
             let (mut lift, mut moment) = (l.lift_n, l.moment_n_m);
             if let Some(st) = self.store.as_ref().filter(|st| st.strip == i) {
@@ -498,7 +518,7 @@ impl StripAero {
             out.moment_per_twist_accel_kg_m2
                 .push(l.moment_per_theta_accel_kg_m2);
         }
-        Ok(out)
+        Ok(())
     }
 }
 
@@ -529,6 +549,24 @@ impl Module for StripAero {
         let motion = u.get_as::<StripMotion>(0)?;
         Ok(self.loads_of(motion, x)?.into())
     }
+    fn output_into(
+        &self,
+        _: usize,
+        _: &Ctx,
+        x: &[f64],
+        _: &[f64],
+        u: &Inputs<'_>,
+        out: &mut Payload,
+    ) -> Result<(), ModuleError> {
+        let motion = u.get_as::<StripMotion>(0)?;
+        match out {
+            Payload::StripLoads(l) => self.loads_into(motion, x, l),
+            _ => {
+                *out = self.loads_of(motion, x)?.into();
+                Ok(())
+            }
+        }
+    }
     fn derivatives(
         &self,
         _: &Ctx,
@@ -541,13 +579,14 @@ impl Module for StripAero {
         if nl == 0 {
             return Ok(());
         }
-        let ms = self.motion_of(u.get_as::<StripMotion>(0)?)?;
-        for (i, (s, m)) in self.sections.iter().zip(&ms).enumerate() {
+        let motion = u.get_as::<StripMotion>(0)?;
+        check_motion(motion, self.sections.len(), "this module")?;
+        for (i, s) in self.sections.iter().enumerate() {
             theory::lag_rates(
                 self.model,
                 s,
                 self.u,
-                m,
+                &Self::motion_at(motion, i),
                 &x[nl * i..nl * (i + 1)],
                 &mut dx[nl * i..nl * (i + 1)],
             );
