@@ -85,6 +85,9 @@ struct Seen {
     /// topic -> (log time, data), in arrival order.
     messages: BTreeMap<String, Vec<(u64, String)>>,
     count: usize,
+    /// The server's capabilities and its time messages (simulation time, ns).
+    capabilities: Vec<String>,
+    times: Vec<u64>,
 }
 
 fn read_seen(path: &Path) -> Seen {
@@ -117,6 +120,18 @@ fn read_seen(path: &Path) -> Seen {
         channels,
         messages,
         count: all.len(),
+        capabilities: v["capabilities"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(s)
+            .collect(),
+        times: v["times"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|t| s(&t["t_ns"]).parse().unwrap())
+            .collect(),
     }
 }
 
@@ -182,6 +197,27 @@ fn check_seen_is_recording(seen: &Seen, rec: &Recording, what: &str, all: bool) 
     assert_eq!(
         seen.count, received,
         "{what}: messages received on no recorded channel"
+    );
+    // The simulation time, for a viewer that stamps messages with the server's time
+    // (Lichtblick): advertised, sent, only forward, each a recorded step's log time.
+    assert!(
+        seen.capabilities.iter().any(|c| c == "time"),
+        "{what}: the server does not advertise its time: {:?}",
+        seen.capabilities
+    );
+    assert!(!seen.times.is_empty(), "{what}: no time message");
+    assert!(
+        seen.times.windows(2).all(|w| w[0] < w[1]),
+        "{what}: the time went back or repeated"
+    );
+    let log_times: std::collections::BTreeSet<u64> = rec
+        .messages
+        .values()
+        .flat_map(|m| m.iter().map(|x| x.log_time))
+        .collect();
+    assert!(
+        seen.times.iter().all(|t| log_times.contains(t)),
+        "{what}: a time message that is no recorded log time"
     );
     eprintln!("{what}: {received} of the {total} recorded messages received");
 }

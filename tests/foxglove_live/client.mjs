@@ -7,8 +7,10 @@
 // the server closes the connection. Writes what it saw as JSON to OUT:
 //   {"protocol": the subprotocol agreed, "why": why it stopped,
 //    "channels": [{topic, encoding, schemaName, schemaEncoding, schema}],
-//    "messages": [{topic, log_time_ns (string), data (the message bytes as text)}]}
-// (messages in arrival order).
+//    "messages": [{topic, log_time_ns (string), data (the message bytes as text)}],
+//    "capabilities": the server's, "times": [{t_ns (string), before: messages received
+//    before it}]}
+// (messages and times in arrival order).
 //
 // Usage: node client.mjs URL OUT [--stall]
 //   --stall: subscribe to every channel, then never read again (the socket is paused:
@@ -29,6 +31,8 @@ const stall = flags.includes("--stall");
 const channels = new Map(); // channel id -> channel
 const bySub = new Map(); // subscription id -> topic
 const messages = [];
+const times = [];
+let capabilities = [];
 const decoder = new TextDecoder("utf-8", { fatal: true });
 let done = false;
 
@@ -46,6 +50,8 @@ function finish(ws, why) {
       schema: c.schema,
     })),
     messages,
+    capabilities,
+    times,
   };
   writeFileSync(out, JSON.stringify(result));
   process.exit(0);
@@ -72,6 +78,12 @@ function attempt() {
     const topic = bySub.get(m.subscriptionId);
     const bytes = new Uint8Array(m.data.buffer, m.data.byteOffset, m.data.byteLength);
     messages.push({ topic, log_time_ns: m.timestamp.toString(), data: decoder.decode(bytes) });
+  });
+  client.on("serverInfo", (info) => {
+    capabilities = info.capabilities ?? [];
+  });
+  client.on("time", ({ timestamp }) => {
+    times.push({ t_ns: timestamp.toString(), before: messages.length });
   });
   client.on("error", () => {});
   return new Promise((resolve) => {

@@ -377,6 +377,34 @@ impl Drop for Live {
     }
 }
 
+/// Least wall time between two time messages: a viewer's control queue (where the
+/// crate puts them) disconnects it when full, so a run far faster than real time must
+/// not send one per step; at most 1000 a second, a viewer that stops reading is
+/// disconnected after about [`CLIENT_BACKLOG`] ms. Messages between two time messages
+/// take the earlier one's time in the viewer.
+pub const TIME_EVERY: Duration = Duration::from_millis(1);
+
+/// When to send the viewers the simulation time: before the first message of a later
+/// log time, at most once per [`TIME_EVERY`] of wall time (never backwards: a viewer
+/// drops what it holds when the time goes back).
+#[derive(Debug, Default)]
+struct Clock {
+    sent: Option<(u64, Instant)>,
+}
+
+impl Clock {
+    fn due(&mut self, log_time_ns: u64, now: Instant) -> bool {
+        let due = match self.sent {
+            None => true,
+            Some((t, at)) => log_time_ns > t && now.duration_since(at) >= TIME_EVERY,
+        };
+        if due {
+            self.sent = Some((log_time_ns, now));
+        }
+        due
+    }
+}
+
 /// The server's thread: starts the server, reports where it listens, then hands every
 /// queued message to it until the queue's sender is dropped.
 fn serve(
@@ -432,6 +460,10 @@ fn serve(
         .context(&ctx)
         .listener(listener)
         .message_backlog_size(CLIENT_BACKLOG)
+        // A viewer stamps each message with the server's last time (Lichtblick's
+        // WebSocket player does, and uses its own wall clock without this capability:
+        // live plots on viewer time, not simulation time).
+        .capabilities([foxglove::websocket::Capability::Time])
         .tokio_runtime(rt.handle())
         .start_blocking();
     let server = match started {
@@ -442,9 +474,13 @@ fn serve(
     if ready.send(Ok(local)).is_err() {
         return;
     }
+    let mut clock = Clock::default();
     while let Ok(b) = rx.recv() {
         let mut start = 0;
         for &(channel, log_time_ns, end) in &b.items {
+            if clock.due(log_time_ns, Instant::now()) {
+                server.broadcast_time(log_time_ns);
+            }
             if let (Some(ch), Some(data)) = (raw.get(channel), b.data.get(start..end)) {
                 ch.log_with_meta(
                     data,
@@ -556,6 +592,19 @@ mod tests {
         assert_eq!(live.handle().queued(), 1);
         live.finish();
         live.handle().close();
+    }
+
+    #[test]
+    fn the_time_goes_forward_at_most_once_a_millisecond() {
+        let mut c = Clock::default();
+        let t0 = Instant::now();
+        let ms = |k: u64| t0 + Duration::from_millis(k);
+        assert!(c.due(10, t0), "the first message's time is sent");
+        assert!(!c.due(10, ms(5)), "the same time again");
+        assert!(!c.due(20, t0), "within a millisecond of the last");
+        assert!(c.due(20, ms(1)));
+        assert!(!c.due(15, ms(9)), "never backwards");
+        assert!(c.due(30, ms(9)));
     }
 
     #[test]
